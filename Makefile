@@ -1,0 +1,41 @@
+# Entry points. `make demo` and `make test` work from a clean clone on Debian/Ubuntu:
+# they create the venv from the lock file first. Subsystem targets live in mk/*.mk.
+PYTHON ?= python3
+VENV := .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed
+
+.PHONY: venv demo test lint lock bench clean
+
+$(STAMP): requirements.lock pyproject.toml
+	@$(PYTHON) -c 'import sys; sys.exit(0 if sys.version_info >= (3, 11) else "exovoice needs Python >= 3.11")'
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q --require-hashes -r requirements.lock
+	$(PY) -m pip install -q --no-deps --no-build-isolation -e .
+	touch $(STAMP)
+
+venv: $(STAMP)
+
+demo: $(STAMP)
+	$(PY) -m appliance.cli demo --out out/demo
+
+test: $(STAMP)
+	$(PY) -m pytest
+
+lint: $(STAMP)
+	$(VENV)/bin/ruff check appliance tests hil benchmarks
+	$(VENV)/bin/mypy appliance
+
+bench: $(STAMP)
+	$(PY) benchmarks/run_all.py
+
+# Regenerate the cross-platform lock (x86_64 CI and the aarch64 SD image install the same pins).
+lock:
+	$(VENV)/bin/uv pip compile pyproject.toml --extra dev --universal --python-version 3.11 \
+		--generate-hashes -o requirements.lock
+
+clean:
+	rm -rf $(VENV) out build dist
+
+-include mk/*.mk
