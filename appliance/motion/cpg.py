@@ -1,0 +1,158 @@
+"""Central pattern generator: eqs. (1)-(4) of the paper, Table 1 as defaults.
+
+One phase oscillator per joint (RH RK RA LH LK LA) with a common frequency omega(t) and
+amplitude r(t); the Kuramoto coupling holds the joints of a leg in phase and the legs in
+antiphase.
+
+Coupling sign (a correction of the paper). Eq. (1) prints the coupling as
+``+ v sin(theta_i - theta_j - phi_ij)``. For a pair, the offset error psi = theta_i - theta_j
+- phi_ij then obeys d(psi)/dt = +2 v sin(psi): psi = 0 is a *repeller*, so the printed sign
+would push the legs out of antiphase, the opposite of what the text claims ("returns the
+joints to their original trajectories if the phases are perturbed"). We use the standard
+Kuramoto sign, ``- v sin(theta_i - theta_j - phi_ij)``, for which d(psi)/dt = -2 v sin(psi) and
+the offset is an attractor. With all-to-all coupling of N = 6 oscillators a perturbation of
+the offsets decays at rate N v = 0.6 /s (time constant ~1.7 s).
+
+Integration: classical fixed-step RK4 at the control period (10 ms), with the ramp lambda
+evaluated at the stage times. The stiffest part is the critically damped omega/r dynamics
+(poles at -beta/2 = -15.7 /s, h*|pole| = 0.16, well inside RK4's stability region); the global
+error against a 1 kHz reference is below 1e-7 rad (measured by tests/motion/test_cpg.py).
+
+Speed updates, eqs. (2)-(3): Omega_n = Omega_{n-1} +/- c_theta and A_n = A_{n-1} +/- c_r, kept
+as equations but with safe constants and a safe range: a command that would leave
+[omega_min, omega_max] x [amplitude_min, amplitude_max] is refused with a reason.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from appliance.motion.config import CpgConfig
+from appliance.motion.joints import LEG_OF_JOINT, N_JOINTS
+
+_EPS = 1e-9
+
+
+@dataclass(frozen=True)
+class SpeedChange:
+    accepted: bool
+    reason: str
+    omega_target_rad_s: float
+    amplitude_target: float
+
+
+class Cpg:
+    """State: phases theta (6), omega, d omega/dt, r, dr/dt, and the targets Omega_n, A_n."""
+
+    def __init__(self, config: CpgConfig) -> None:
+        self.config = config
+        # per-oscillator offsets p_i so that phi_ij = p_i - p_j: right leg 0, left leg phi_lr
+        self._p = [config.phase_offset_between_legs_rad * leg for leg in LEG_OF_JOINT]
+        self.reset()
+
+    def reset(self) -> None:
+        """Initial conditions of Table 1: the start of every new walk."""
+        c = self.config
+        self.theta = [c.theta_right0_rad if leg == 0 else c.theta_left0_rad
+                      for leg in LEG_OF_JOINT]
+        self.omega = c.omega0_rad_s
+        self.omega_dot = 0.0
+        self.r = c.amplitude0
+        self.r_dot = 0.0
+        self.omega_target = c.omega0_rad_s
+        self.amplitude_target = c.amplitude0
+
+    # -- eqs. (2)-(3) ---------------------------------------------------------------------
+    def propose_speed(self, intent: str) -> SpeedChange:
+        """What ``speed_up``/``slow_down`` would do, refused if it leaves the safe range."""
+        c = self.config
+        sign = {"speed_up": 1.0, "slow_down": -1.0}.get(intent)
+        if sign is None:
+            return SpeedChange(False, f"{intent!r} is not a speed command",
+                               self.omega_target, self.amplitude_target)
+        om = self.omega_target + sign * c.c_theta_rad_s
+        amp = self.amplitude_target + sign * c.c_r
+        if om > c.omega_max_rad_s + _EPS or amp > c.amplitude_max + _EPS:
+            return SpeedChange(False, "already at the fastest safe speed "
+                               f"(frequency {self.omega_target:.2f} rad/s, "
+                               f"limit {c.omega_max_rad_s:.2f})", om, amp)
+        if om < c.omega_min_rad_s - _EPS or amp < c.amplitude_min - _EPS:
+            return SpeedChange(False, "already at the slowest safe speed "
+                               f"(frequency {self.omega_target:.2f} rad/s, "
+                               f"limit {c.omega_min_rad_s:.2f})", om, amp)
+        return SpeedChange(True, "", om, amp)
+
+    def apply_speed(self, change: SpeedChange) -> None:
+        if change.accepted:
+            self.omega_target = change.omega_target_rad_s
+            self.amplitude_target = change.amplitude_target
+
+    # -- eq. (1) --------------------------------------------------------------------------
+    def _derivatives(self, theta: list[float], om: float, om_d: float, r: float, r_d: float,
+                     lam: float) -> tuple[list[float], float, float, float, float]:
+        c = self.config
+        p = self._p
+        # all-to-all coupling with uniform strength v, in O(N) through the order parameter:
+        # sum_j sin(psi_i - psi_j) = sin(psi_i) sum cos(psi_j) - cos(psi_i) sum sin(psi_j)
+        psi = [theta[i] - p[i] for i in range(N_JOINTS)]
+        s = [math.sin(x) for x in psi]
+        co = [math.cos(x) for x in psi]
+        sum_s, sum_c = sum(s), sum(co)
+        v = c.coupling
+        d_theta = [om - v * (s[i] * sum_c - co[i] * sum_s) for i in range(N_JOINTS)]
+        bw, br = c.beta_omega, c.beta_r
+        om_dd = lam * bw * (bw / 4.0 * (self.omega_target - om) - om_d)
+        r_dd = lam * br * (br / 4.0 * (self.amplitude_target - r) - r_d)
+        return d_theta, om_d, om_dd, r_d, r_dd
+
+    def step(self, dt_s: float, lam0: float, lam_mid: float, lam1: float) -> None:
+        """One RK4 step; ``lam*`` is the ramp at the start, middle and end of the step."""
+        th, om, omd, r, rd = self.theta, self.omega, self.omega_dot, self.r, self.r_dot
+        h = dt_s
+        k1 = self._derivatives(th, om, omd, r, rd, lam0)
+        k2 = self._derivatives([th[i] + h / 2 * k1[0][i] for i in range(N_JOINTS)],
+                               om + h / 2 * k1[1], omd + h / 2 * k1[2],
+                               r + h / 2 * k1[3], rd + h / 2 * k1[4], lam_mid)
+        k3 = self._derivatives([th[i] + h / 2 * k2[0][i] for i in range(N_JOINTS)],
+                               om + h / 2 * k2[1], omd + h / 2 * k2[2],
+                               r + h / 2 * k2[3], rd + h / 2 * k2[4], lam_mid)
+        k4 = self._derivatives([th[i] + h * k3[0][i] for i in range(N_JOINTS)],
+                               om + h * k3[1], omd + h * k3[2],
+                               r + h * k3[3], rd + h * k3[4], lam1)
+        w = h / 6.0
+        self.theta = [th[i] + w * (k1[0][i] + 2 * k2[0][i] + 2 * k3[0][i] + k4[0][i])
+                      for i in range(N_JOINTS)]
+        self.omega = om + w * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
+        self.omega_dot = omd + w * (k1[2] + 2 * k2[2] + 2 * k3[2] + k4[2])
+        self.r = r + w * (k1[3] + 2 * k2[3] + 2 * k3[3] + k4[3])
+        self.r_dot = rd + w * (k1[4] + 2 * k2[4] + 2 * k3[4] + k4[4])
+        # keep phases bounded for long runs without changing sin/cos of them
+        if abs(self.theta[0]) > 1e4:
+            shift = 2 * math.pi * math.floor(self.theta[0] / (2 * math.pi))
+            self.theta = [t - shift for t in self.theta]
+
+    def theta_array(self) -> np.ndarray:
+        return np.array(self.theta)
+
+    def left_right_offset_error_rad(self) -> float:
+        """Deviation of (theta_LH - theta_RH) from the commanded offset, wrapped to (-pi, pi]."""
+        d = self.theta[3] - self.theta[0] - self.config.phase_offset_between_legs_rad
+        return math.atan2(math.sin(d), math.cos(d))
+
+
+def smooth_ramp(s: float) -> float:
+    """C1 ramp 3s^2 - 2s^3 on [0, 1] (a correction of eq. 4's linear t/T).
+
+    The paper's linear ramp has a non-zero slope at both ends, so blending the walking pattern
+    in with it (q = lambda q_w) jumps the joint velocity by q_w/T at the start and at the end
+    of the ramp. The smooth ramp has zero slope at both ends, which makes stand -> walk and
+    walk -> stop continuous in position and velocity, as the text intends.
+    """
+    if s <= 0.0:
+        return 0.0
+    if s >= 1.0:
+        return 1.0
+    return s * s * (3.0 - 2.0 * s)
