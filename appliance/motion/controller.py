@@ -91,9 +91,11 @@ class MotionController:
         self._tracking_bad_ticks = 0
         self.transitions_log: list[tuple[float, str, str]] = []
         self._fsm = FsmModel()
+        self._current_state = ""
         posture = self.infer_posture(q0) if np.all(np.isfinite(q0)) else None
         self._machine = build_machine(self._fsm, posture or "held",
                                       after_state_change=self._on_state_change)
+        self._current_state = self.state
         if posture is None:
             self.fault_reason = "start-up posture is neither sitting nor standing"
             log.warning("motion: %s; holding", self.fault_reason)
@@ -180,6 +182,9 @@ class MotionController:
     # -- state entry ----------------------------------------------------------------------
     def _on_state_change(self) -> None:
         state = self.state
+        if state == self._current_state:
+            return  # internal transition (speed change, maintain): nothing restarts
+        self._current_state = state
         self._entered_tick = self._tick
         self._anchor_deg = self._last_cmd.copy()
         self._tracking_bad_ticks = 0

@@ -14,7 +14,7 @@ import numpy as np
 from appliance.motion.config import PlantConfig
 from appliance.motion.joints import N_JOINTS
 
-_SUBSTEP_S = 0.001  # integrate at 1 kHz so the 100 Hz caller sees smooth, stable dynamics
+_SUBSTEP_S = 0.0025  # integrate at 400 Hz so the 100 Hz caller sees smooth, stable dynamics
 
 
 class PlantModel:

@@ -1,0 +1,129 @@
+"""Scripted simulation: controller + plant model, no hardware.
+
+``exovoice simulate --script "0:stand 5:walk 15:speed_up 25:slow_down 35:stop 42:sit"``
+applies each intent on the first tick at or after its time, runs the controller against the
+plant model, and records one row per tick (see ``CSV_COLUMNS``).
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from appliance.motion.config import MotionConfig
+from appliance.motion.controller import MotionController
+from appliance.motion.fsm import INTENTS
+from appliance.motion.joints import JOINTS
+from appliance.motion.plant import PlantModel
+
+CSV_COLUMNS: tuple[str, ...] = (
+    "t", "state", "intent", "intent_result", "lambda", "omega", "r",
+    *(f"{k}_{j}" for j in JOINTS for k in ("theta", "q_des", "q_cmd", "q_meas")),
+)
+
+
+class ScriptError(ValueError):
+    pass
+
+
+def parse_script(text: str) -> list[tuple[float, str]]:
+    """``"0:stand 5:walk"`` -> [(0.0, "stand"), (5.0, "walk")], sorted by time (stable)."""
+    events: list[tuple[float, str]] = []
+    for token in text.replace(",", " ").split():
+        time_text, sep, intent = token.partition(":")
+        if not sep:
+            raise ScriptError(f"script item {token!r} is not TIME:INTENT")
+        try:
+            t = float(time_text)
+        except ValueError:
+            raise ScriptError(f"script item {token!r}: time {time_text!r} is not a number"
+                              ) from None
+        if not math.isfinite(t) or t < 0:
+            raise ScriptError(f"script item {token!r}: time must be >= 0")
+        if intent not in INTENTS:
+            raise ScriptError(f"script item {token!r}: unknown intent {intent!r} "
+                              f"(one of {', '.join(INTENTS)})")
+        events.append((t, intent))
+    events.sort(key=lambda e: e[0])
+    return events
+
+
+@dataclass
+class SimulationResult:
+    t_s: np.ndarray
+    state: list[str]
+    intent: list[str]
+    intent_result: list[str]
+    lam: np.ndarray
+    omega: np.ndarray
+    r: np.ndarray
+    theta: np.ndarray  # (n, 6)
+    q_des_deg: np.ndarray
+    q_cmd_deg: np.ndarray
+    q_meas_deg: np.ndarray
+    limiter_report: dict[str, object] = field(default_factory=dict)
+    transitions: list[tuple[float, str, str]] = field(default_factory=list)
+
+    @property
+    def events(self) -> list[tuple[float, str, str]]:
+        return [(float(self.t_s[i]), self.intent[i], self.intent_result[i])
+                for i in range(len(self.intent)) if self.intent[i]]
+
+
+def simulate(config: MotionConfig, script: Iterable[tuple[float, str]], duration_s: float
+             ) -> SimulationResult:
+    dt = config.control_period_s
+    n = int(round(duration_s / dt))
+    ctl = MotionController(config)
+    plant = PlantModel(config.plant, ctl.limiter.previous_deg)
+    pending = list(script)
+    res = SimulationResult(
+        t_s=np.zeros(n), state=[""] * n, intent=[""] * n, intent_result=[""] * n,
+        lam=np.zeros(n), omega=np.zeros(n), r=np.zeros(n), theta=np.zeros((n, 6)),
+        q_des_deg=np.zeros((n, 6)), q_cmd_deg=np.zeros((n, 6)), q_meas_deg=np.zeros((n, 6)),
+    )
+    k_event = 0
+    for i in range(n):
+        t = i * dt
+        applied: list[str] = []
+        results: list[str] = []
+        while k_event < len(pending) and pending[k_event][0] <= t + 1e-9:
+            intent = pending[k_event][1]
+            applied.append(intent)
+            results.append(ctl.handle_intent(intent).as_text())
+            k_event += 1
+        tick = ctl.step(plant.angle_deg, plant.velocity_deg_s)
+        res.q_meas_deg[i] = plant.angle_deg  # what the controller saw this tick
+        plant.step(tick.q_cmd_deg, dt)
+        res.t_s[i] = t
+        res.state[i] = tick.state
+        res.intent[i] = ";".join(applied)
+        res.intent_result[i] = ";".join(results)
+        res.lam[i], res.omega[i], res.r[i] = tick.lam, tick.omega, tick.r
+        res.theta[i] = tick.theta
+        res.q_des_deg[i] = tick.q_des_deg
+        res.q_cmd_deg[i] = tick.q_cmd_deg
+    res.limiter_report = ctl.limiter.report()
+    res.transitions = ctl.transitions_log
+    return res
+
+
+def write_csv(result: SimulationResult, path: str | Path) -> None:
+    with open(path, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(CSV_COLUMNS)
+        for i in range(len(result.t_s)):
+            row: list[object] = [
+                f"{result.t_s[i]:.2f}", result.state[i], result.intent[i],
+                result.intent_result[i], f"{result.lam[i]:.4f}", f"{result.omega[i]:.4f}",
+                f"{result.r[i]:.4f}",
+            ]
+            for j in range(6):
+                row += [f"{result.theta[i, j]:.4f}", f"{result.q_des_deg[i, j]:.3f}",
+                        f"{result.q_cmd_deg[i, j]:.3f}", f"{result.q_meas_deg[i, j]:.3f}"]
+            w.writerow(row)
