@@ -7,8 +7,8 @@ slow_down. For an exoskeleton that is the dangerous direction. Two checks turn s
 into "no command":
 
 - coverage: the share of the sentence's content words (not stop words) that occur in the
-  training phrases at all. The probability is multiplied by it, so every unknown word weakens
-  a decision ("stand by me": 1 known of 3 -> one third of the probability).
+  training phrases at all. The probability is multiplied by its square, so every unknown word
+  weakens a decision strongly ("stand up comedy": 2 known of 3 -> 4/9 of the probability).
 - threshold: the resulting score must reach ``threshold``.
 
 The same rule wraps both engines, so their final decisions stay comparable.
@@ -61,7 +61,7 @@ class AcceptanceRule:
         """(intent, probability) after coverage and threshold; None means no command."""
         if intent is None:
             return None, probability
-        score = probability * self.coverage(text)
+        score = probability * self.coverage(text) ** 2
         if score < self.threshold or score <= 0.0:
             return None, 1.0 - score
         return intent, score
