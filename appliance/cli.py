@@ -53,4 +53,9 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    # Run through the importable module, so that ``except CommandError`` above catches the
+    # same class the subcommand modules raise (``python -m`` would otherwise load this file
+    # twice, as __main__ and as appliance.cli).
+    from appliance import cli as _cli
+
+    sys.exit(_cli.main())
