@@ -44,7 +44,7 @@ import numpy as np
 import numpy.typing as npt
 
 from appliance.can import h3_protocol as p
-from appliance.motion.config import PlantConfig
+from appliance.motion.config import MotionConfig, PlantConfig
 from appliance.motion.plant import PlantModel
 
 log = logging.getLogger(__name__)
@@ -573,19 +573,16 @@ def send_control(path: str | Path, message: dict[str, Any], timeout_s: float = 2
     return reply
 
 
-def posture_angles_deg(posture: str, motion_config_path: str | Path | None = None
-                       ) -> np.ndarray:
+def posture_angles_deg(posture: str, motion: MotionConfig) -> np.ndarray:
     """Joint angles of the named start posture, from the motion configuration's profile."""
     if posture == "stand":
         return np.zeros(p.N_JOINTS)
     if posture != "sit":
         raise ValueError("posture must be sit or stand")
-    from appliance.motion.config import load_motion_config
     from appliance.motion.trajectories import SitStandTrajectory
 
-    cfg = load_motion_config(motion_config_path)
-    return np.asarray(SitStandTrajectory(cfg.profile, cfg.sit_stand_duration_s).sit_posture_deg,
-                      dtype=float)
+    sit = SitStandTrajectory(motion.profile, motion.sit_stand_duration_s).sit_posture_deg
+    return np.asarray(sit, dtype=float)
 
 
 def simulator_from_config(bus: can.BusABC, posture: str,
@@ -595,13 +592,13 @@ def simulator_from_config(bus: can.BusABC, posture: str,
     from appliance.can.config import load_can_config
     from appliance.motion.config import load_motion_config
 
-    motion = load_motion_config(config_path)
+    motion = load_motion_config(config_path, check=False)
     can_cfg = load_can_config(config_path)
     options: dict[str, Any] = {
         "period_s": motion.control_period_s,
         "setpoint_timeout_s": can_cfg.sim_setpoint_timeout_s,
         "limp_sag_deg_s": can_cfg.sim_limp_sag_deg_s,
-        "sag_posture_deg": posture_angles_deg("sit", config_path),
+        "sag_posture_deg": posture_angles_deg("sit", motion),
     }
     options.update(kwargs)
-    return H3Simulator(bus, motion.plant, posture_angles_deg(posture, config_path), **options)
+    return H3Simulator(bus, motion.plant, posture_angles_deg(posture, motion), **options)
