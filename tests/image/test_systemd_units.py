@@ -14,11 +14,12 @@ from __future__ import annotations
 import configparser
 import shutil
 import subprocess
+import tomllib
 from pathlib import Path
 
 import pytest
 
-from .conftest import IMAGE_DIR, UDEV_DIR, require_tool
+from .conftest import IMAGE_DIR, REPO, UDEV_DIR, require_tool
 
 UNITS = sorted((IMAGE_DIR / "systemd").glob("*.service"))
 UNIT_NAMES = [u.name for u in UNITS]
@@ -174,3 +175,6 @@ def test_can_network_is_1_mbit_on_the_udev_name() -> None:
     name = net["Match"]["Name"]
     assert f'NAME="{name}"' in (UDEV_DIR / "72-exovoice-can.rules").read_text()
     assert net["Link"]["RequiredForOnline"] == "no"
+    # The motion process opens the same name.
+    shipped = tomllib.loads((REPO / "config/exovoice.toml").read_text())
+    assert shipped["can"]["channel"] == name

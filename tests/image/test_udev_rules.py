@@ -10,6 +10,7 @@ touched. Any parser warning about the rules fails the test.
 from __future__ import annotations
 
 import os
+import re
 import subprocess
 from pathlib import Path
 
@@ -133,25 +134,29 @@ def test_configured_extra_headset_is_recognised(tmp_path: Path) -> None:
     assert "writing 'exoheadset'" in log
 
 
-def test_mcp2515_interface_is_named_exocan0(tmp_path: Path) -> None:
+def _can_netdev(sysfs: Path, parent: str, subsystem: str, driver: str, kernel_name: str,
+                ifindex: int) -> str:
+    _dev(sysfs, parent, subsystem, {"DRIVER": driver}, driver=driver)
+    net = f"{parent}/net/{kernel_name}"
+    _dev(sysfs, net, "net", {"INTERFACE": kernel_name, "IFINDEX": str(ifindex)},
+         {"ifindex": str(ifindex), "type": "280"})  # ARPHRD_CAN
+    return net
+
+
+def test_mcp2515_is_can0_even_when_probed_second(tmp_path: Path) -> None:
     spi = "/devices/platform/soc/3f204000.spi/spi_master/spi0/spi0.0"
-    _dev(tmp_path / "sys", spi, "spi", {"DRIVER": "mcp251x", "MODALIAS": "spi:mcp2515"},
-         driver="mcp251x")
-    net = f"{spi}/net/can0"
-    _dev(tmp_path / "sys", net, "net", {"INTERFACE": "can0", "IFINDEX": "4242"},
-         {"ifindex": "4242", "type": "280"})
-    _, log = _udevadm_test(tmp_path, net, [UDEV_DIR / "72-exovoice-can.rules"])
-    assert "72-exovoice-can.rules:5 NAME 'exocan0'" in log
+    net = _can_netdev(tmp_path / "sys", spi, "spi", "mcp251x", "can1", 4242)
+    out, log = _udevadm_test(tmp_path, net, [UDEV_DIR / "72-exovoice-can.rules"])
+    assert _props(out).get("EXOVOICE_CAN_HAT") == "1"
+    assert re.search(r"72-exovoice-can.rules:\d+ NAME 'can0'", log), log[-2000:]
 
 
-def test_usb_can_adapter_keeps_its_kernel_name(tmp_path: Path) -> None:
+def test_usb_can_adapter_cannot_take_can0(tmp_path: Path) -> None:
     usb = "/devices/platform/soc/3f980000.usb/usb1/1-1/1-1.4/1-1.4:1.0"
-    _dev(tmp_path / "sys", usb, "usb", {"DEVTYPE": "usb_interface"}, driver="gs_usb")
-    net = f"{usb}/net/can0"
-    _dev(tmp_path / "sys", net, "net", {"INTERFACE": "can0", "IFINDEX": "4243"},
-         {"ifindex": "4243", "type": "280"})
-    _, log = _udevadm_test(tmp_path, net, [UDEV_DIR / "72-exovoice-can.rules"])
-    assert "NAME 'exocan0'" not in log
+    net = _can_netdev(tmp_path / "sys", usb, "usb", "gs_usb", "can0", 4243)
+    out, log = _udevadm_test(tmp_path, net, [UDEV_DIR / "72-exovoice-can.rules"])
+    assert "EXOVOICE_CAN_HAT" not in _props(out)
+    assert re.search(r"72-exovoice-can.rules:\d+ NAME 'usbcan0'", log), log[-2000:]
 
 
 def test_gpio_chip_is_group_gpio_0660(tmp_path: Path) -> None:
