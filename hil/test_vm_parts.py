@@ -1,0 +1,132 @@
+"""Host-side checks of the VM's parts that need no VM: module order, cpio, ELF, results."""
+
+from __future__ import annotations
+
+import json
+import lzma
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from hil.initramfs import NewcArchive, parse_modules_dep, resolve_load_order
+from hil.kernel import extract_vmlinux
+from hil.prerequisites import VmUnavailable, is_static_elf
+from hil.suite import parse_results
+from hil.vm import command_script
+
+MODULES_DEP = """\
+kernel/fs/netfs/netfs.ko:
+kernel/fs/fscache/fscache.ko: kernel/fs/netfs/netfs.ko
+kernel/fs/9p/9p.ko: kernel/net/9p/9pnet.ko kernel/fs/fscache/fscache.ko kernel/fs/netfs/netfs.ko
+kernel/net/9p/9pnet.ko:
+kernel/net/9p/9pnet_virtio.ko: kernel/net/9p/9pnet.ko kernel/drivers/virtio/virtio.ko kernel/drivers/virtio/virtio_ring.ko
+kernel/drivers/virtio/virtio.ko:
+kernel/drivers/virtio/virtio_ring.ko:
+kernel/drivers/net/can/dev/can-dev.ko:
+kernel/drivers/net/can/vcan.ko: kernel/drivers/net/can/dev/can-dev.ko
+kernel/net/can/can.ko:
+kernel/net/can/can-raw.ko: kernel/net/can/can.ko
+"""  # noqa: E501
+
+
+def test_load_order_puts_dependencies_first_and_once() -> None:
+    deps = parse_modules_dep(MODULES_DEP)
+    order = resolve_load_order(deps, ["9pnet_virtio", "9p", "vcan", "can-raw", "can_dev"])
+    assert len(order) == len(set(order))
+    for module, needs in deps.items():
+        if module in order:
+            for dep in needs:
+                assert order.index(dep) < order.index(module), (dep, module)
+    # Everything in this modules.dep is needed by the wanted five, and nothing else is loaded.
+    assert set(order) == set(deps)
+    assert order[-1] == "kernel/net/can/can-raw.ko"
+
+
+def test_unknown_module_is_a_clear_refusal() -> None:
+    with pytest.raises(VmUnavailable, match="vcan"):
+        resolve_load_order(parse_modules_dep("kernel/net/can/can.ko:\n"), ["vcan"])
+
+
+@pytest.mark.skipif(shutil.which("cpio") is None, reason="cpio not installed")
+def test_newc_archive_is_read_by_real_cpio(tmp_path: Path) -> None:
+    archive = NewcArchive()
+    archive.directory("bin")
+    archive.file("bin/hello", b"#!/bin/sh\necho hi\n", 0o755)
+    archive.file("odd-length", b"x" * 7)
+    archive.char_device("console", 5, 1)
+    data = archive.finish()
+    assert len(data) % 4 == 0
+    listing = subprocess.run(
+        ["cpio", "-itv"], input=data, capture_output=True, check=True
+    ).stdout.decode()
+    names = [line.split()[-1] for line in listing.splitlines()]
+    assert names == ["bin", "bin/hello", "odd-length", "console"]
+    assert listing.splitlines()[3].startswith("c")  # a character device
+    subprocess.run(
+        ["cpio", "-id", "--quiet", "bin/hello", "odd-length"],
+        input=data, cwd=tmp_path, check=True,
+    )  # fmt: skip
+    assert (tmp_path / "bin/hello").read_bytes() == b"#!/bin/sh\necho hi\n"
+    assert os.access(tmp_path / "bin/hello", os.X_OK)
+    assert (tmp_path / "odd-length").read_bytes() == b"x" * 7
+
+
+def test_static_elf_detection() -> None:
+    assert not is_static_elf(Path(os.path.realpath(sys.executable)))
+    busybox = Path("/bin/busybox")
+    if busybox.is_file() and "static" in subprocess.run(
+        ["file", "-L", str(busybox)], capture_output=True, text=True, check=False
+    ).stdout:
+        assert is_static_elf(busybox.resolve())
+    assert not is_static_elf(Path(__file__))
+
+
+def test_vmlinux_is_found_after_a_bzimage_header(tmp_path: Path) -> None:
+    elf = b"\x7fELF" + os.urandom(5000)
+    blob = b"MZ-setup-code\xfd7zXZ\x00not-a-stream" + lzma.compress(elf) + b"trailer"
+    (tmp_path / "vmlinuz").write_bytes(blob)
+    assert extract_vmlinux(tmp_path / "vmlinuz", tmp_path / "vmlinux")
+    assert (tmp_path / "vmlinux").read_bytes() == elf
+    (tmp_path / "plain").write_bytes(b"no kernel here")
+    assert not extract_vmlinux(tmp_path / "plain", tmp_path / "none")
+    assert not (tmp_path / "none").exists()
+
+
+def test_command_script_quotes_arguments_and_environment(tmp_path: Path) -> None:
+    out = tmp_path / "out.json"
+    argv = [sys.executable, "-c",
+            "import json, os, sys; json.dump([os.getcwd(), sys.argv[1:], os.environ['ODD']],"
+            f" open({str(out)!r}, 'w'))",
+            "a b", "$HOME", "it's", ""]  # fmt: skip
+    script = tmp_path / "command.sh"
+    script.write_text(command_script(argv, tmp_path, {"ODD": "x'y \"z\" $(true)"}))
+    done = subprocess.run(["sh", str(script)], capture_output=True, text=True, check=False)
+    assert done.returncode == 0, done.stderr
+    cwd, args, odd = json.loads(out.read_text())
+    assert (cwd, args, odd) == (str(tmp_path), ["a b", "$HOME", "it's", ""], "x'y \"z\" $(true)")
+
+
+def test_results_fold_phases_into_one_outcome() -> None:
+    def rec(nodeid: str, when: str, outcome: str, detail: str = "") -> str:
+        return json.dumps({"nodeid": nodeid, "when": when, "outcome": outcome,
+                           "detail": detail, "duration_s": 0.5})  # fmt: skip
+
+    lines = [
+        rec("a", "setup", "passed"), rec("a", "call", "passed"), rec("a", "teardown", "passed"),
+        rec("b", "setup", "passed"), rec("b", "call", "failed", "boom"),
+        rec("b", "teardown", "passed"),
+        rec("c", "setup", "skipped", "no sim"), rec("c", "teardown", "passed"),
+        rec("d", "setup", "passed"), rec("d", "call", "passed"),
+        rec("d", "teardown", "failed", "leak"),
+    ]  # fmt: skip
+    got = parse_results(lines)
+    assert {k: v.outcome for k, v in got.items()} == {
+        "a": "passed", "b": "failed", "c": "skipped", "d": "failed",
+    }  # fmt: skip
+    assert "boom" in got["b"].detail and "leak" in got["d"].detail
+    assert got["c"].detail == "no sim"
+    assert got["a"].duration_s == pytest.approx(1.5)
