@@ -76,7 +76,11 @@ def lookup_key(text: str, stop_words: frozenset[str]) -> str:
 
 
 def _noise_phrases(
-    noise: Sequence[str], mean_length: float, std_length: float, count: int, rng: np.random.RandomState
+    noise: Sequence[str],
+    mean_length: float,
+    std_length: float,
+    count: int,
+    rng: np.random.RandomState,
 ) -> list[str]:
     """Snips' ``get_noise_it``: consecutive runs of noise words, normally distributed lengths."""
     words: Iterator[str] = cycle(noise)
@@ -173,7 +177,9 @@ class BuiltinIntentParser:
         for key in ambiguous:
             self._lookup.pop(key)
 
-    def _fit_classifier(self, texts: list[str], classes: list[int], rng: np.random.RandomState) -> int:
+    def _fit_classifier(
+        self, texts: list[str], classes: list[int], rng: np.random.RandomState
+    ) -> int:
         from sklearn.feature_extraction.text import TfidfVectorizer
         from sklearn.feature_selection import chi2
         from sklearn.linear_model import SGDClassifier
@@ -238,7 +244,9 @@ class BuiltinIntentParser:
     def _features(self, normalised_text: str) -> dict[int, float]:
         """Tf-idf of the kept vocabulary, L2-normalised (sklearn's TfidfVectorizer defaults)."""
         counts = Counter(
-            self._vocabulary[t] for t in tokenize_light(normalised_text.lower()) if t in self._vocabulary
+            self._vocabulary[t]
+            for t in tokenize_light(normalised_text.lower())
+            if t in self._vocabulary
         )
         weights = {j: n * self._idf[j] for j, n in counts.items()}
         norm = math.sqrt(sum(w * w for w in weights.values()))

@@ -20,7 +20,15 @@ from appliance.settings import ConfigError
 from appliance.speech.nlu.text import normalize, tokenize_light
 
 # The intents the motion controller understands (MotionController.handle_intent).
-INTENT_NAMES: tuple[str, ...] = ("maintain", "stand", "sit", "stop", "walk", "slow_down", "speed_up")
+INTENT_NAMES: tuple[str, ...] = (
+    "maintain",
+    "stand",
+    "sit",
+    "stop",
+    "walk",
+    "slow_down",
+    "speed_up",
+)
 
 # Keys a Snips intent document may have; "slots" is valid Snips but not supported here.
 _INTENT_KEYS = frozenset({"type", "name", "utterances"})
@@ -78,7 +86,9 @@ def _parse_document(
     doc: yaml.Node, path: Path, seen: dict[str, int]
 ) -> tuple[str, list[tuple[str, int]]]:
     if not isinstance(doc, yaml.MappingNode):
-        raise DatasetError(path, _line(doc), "each document must be a mapping with type, name, utterances")
+        raise DatasetError(
+            path, _line(doc), "each document must be a mapping with type, name, utterances"
+        )
     values: dict[str, yaml.Node] = {}
     for key_node, value_node in doc.value:
         key = _scalar_text(key_node, path, "a key")
@@ -101,11 +111,15 @@ def _parse_document(
     name = _scalar_text(values["name"], path, "name")
     if name not in INTENT_NAMES:
         raise DatasetError(
-            path, _line(values["name"]), f"unknown intent {name!r}; expected one of {', '.join(INTENT_NAMES)}"
+            path,
+            _line(values["name"]),
+            f"unknown intent {name!r}; expected one of {', '.join(INTENT_NAMES)}",
         )
     if name in seen:
         raise DatasetError(
-            path, _line(values["name"]), f"intent {name!r} is defined twice (first on line {seen[name]})"
+            path,
+            _line(values["name"]),
+            f"intent {name!r} is defined twice (first on line {seen[name]})",
         )
     seen[name] = _line(values["name"])
     utterances_node = values["utterances"]
@@ -119,7 +133,9 @@ def _parse_document(
         if not text:
             raise DatasetError(path, _line(item), "empty utterance")
         if len(text) > _MAX_UTTERANCE_CHARS:
-            raise DatasetError(path, _line(item), f"utterance longer than {_MAX_UTTERANCE_CHARS} characters")
+            raise DatasetError(
+                path, _line(item), f"utterance longer than {_MAX_UTTERANCE_CHARS} characters"
+            )
         if _SLOT_SYNTAX.search(text):
             raise DatasetError(
                 path, _line(item), f"utterance {text!r}: slot syntax [..](..) is not supported"
@@ -134,7 +150,9 @@ def parse_dataset_text(text: str, path: Path | str = "<string>") -> Dataset:
     """Validate intents YAML given as text (``path`` is only used in messages)."""
     src = Path(path)
     try:
-        documents = [doc for doc in yaml.compose_all(text, Loader=yaml.SafeLoader) if doc is not None]
+        documents = [
+            doc for doc in yaml.compose_all(text, Loader=yaml.SafeLoader) if doc is not None
+        ]
     except yaml.MarkedYAMLError as exc:
         mark = exc.problem_mark or exc.context_mark
         line = int(mark.line) + 1 if mark is not None else None
@@ -183,7 +201,9 @@ def load_dataset(path: str | Path) -> Dataset:
 def intents_from_mapping(intents: Mapping[str, list[str]]) -> Dataset:
     """Build a ``Dataset`` from a Python mapping (tests, benchmarks), with the same checks."""
     docs = [
-        yaml.safe_dump({"type": "intent", "name": name, "utterances": list(phrases)}, sort_keys=False)
+        yaml.safe_dump(
+            {"type": "intent", "name": name, "utterances": list(phrases)}, sort_keys=False
+        )
         for name, phrases in intents.items()
     ]
     return parse_dataset_text("---\n" + "---\n".join(docs))

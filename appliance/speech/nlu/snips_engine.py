@@ -19,6 +19,7 @@ import sys
 import threading
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 from appliance.speech.nlu.acceptance import AcceptanceRule
 from appliance.speech.nlu.dataset import Dataset
@@ -65,7 +66,9 @@ class SnipsIntentParser:
         seed: int = 0,
     ) -> None:
         if dataset.path is None:
-            raise ValueError("the snips engine reads the intents file itself: dataset.path is needed")
+            raise ValueError(
+                "the snips engine reads the intents file itself: dataset.path is needed"
+            )
         resources = load_language_resources()
         self.acceptance = AcceptanceRule.for_dataset(dataset, resources.stop_words, threshold)
         self.dataset = dataset
@@ -93,7 +96,7 @@ class SnipsIntentParser:
         self.train_s = float(reply["train_s"])
         self.versions: dict[str, str] = reply["versions"]
 
-    def _ask(self, request: dict[str, object]) -> dict:  # type: ignore[type-arg]
+    def _ask(self, request: dict[str, Any]) -> dict[str, Any]:
         with self._lock:
             stdin, stdout = self._process.stdin, self._process.stdout
             assert stdin is not None and stdout is not None
@@ -111,7 +114,7 @@ class SnipsIntentParser:
         reply = json.loads(line)
         if not reply.get("ok"):
             raise RuntimeError(f"engine 'snips': {reply.get('error')}")
-        return reply  # type: ignore[no-any-return]
+        return reply
 
     def decide_many(self, texts: Sequence[str]) -> list[tuple[str | None, float]]:
         """Snips' raw decisions (no acceptance rule), one round trip for all texts."""

@@ -1,4 +1,4 @@
-# ruff: noqa: UP
+# ruff: noqa: UP031
 """Runs the real snips-nlu 0.20.2 for the ``snips`` engine, inside its own Python 3.7/3.8 venv.
 
 This file is executed by that interpreter (``.venv-snips/bin/python snips_worker.py``), never
@@ -12,7 +12,6 @@ snips_nlu. Protocol: one JSON object per line on stdin, one JSON reply per line 
 Any failure -> {"ok": false, "error": "..."}; the process then keeps serving.
 """
 
-import io
 import json
 import platform
 import sys
@@ -34,7 +33,7 @@ def _versions():
     }
 
 
-class Worker(object):
+class Worker:
     def __init__(self):
         self.engine = None
 
@@ -45,7 +44,7 @@ class Worker(object):
         from snips_nlu.resources import load_resources
 
         started = time.perf_counter()
-        with io.open(request["dataset_path"], encoding="utf8") as fh:
+        with open(request["dataset_path"], encoding="utf8") as fh:
             dataset = Dataset.from_yaml_files("en", [fh]).json
         resources = load_resources(request["resources_dir"])
         engine = SnipsNLUEngine(

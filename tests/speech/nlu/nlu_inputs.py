@@ -32,11 +32,59 @@ NONSENSE: tuple[str, ...] = ("", " ", "...", "zzz", "blorp fnord", "12345", "ok"
 
 # Words for random strings: command words mixed with everyday words, so that the random set
 # hits the lookup, the classifier's features and unknown words alike.
-_WORDS = (
-    "stop sit stand walk move forward slow speed up down faster slower go keep maintain "
-    "change don't please now the a robot hello by me and steady dog bus light music very "
-    "time what is it you can i want to bit more less pace quicker halt seat take get rise"
-).split()
+_WORDS = [
+    "stop",
+    "sit",
+    "stand",
+    "walk",
+    "move",
+    "forward",
+    "slow",
+    "speed",
+    "up",
+    "down",
+    "faster",
+    "slower",
+    "go",
+    "keep",
+    "maintain",
+    "change",
+    "don't",
+    "please",
+    "now",
+    "the",
+    "a",
+    "robot",
+    "hello",
+    "by",
+    "me",
+    "and",
+    "steady",
+    "dog",
+    "bus",
+    "light",
+    "music",
+    "very",
+    "time",
+    "what",
+    "is",
+    "it",
+    "you",
+    "can",
+    "i",
+    "want",
+    "to",
+    "bit",
+    "more",
+    "less",
+    "pace",
+    "quicker",
+    "halt",
+    "seat",
+    "take",
+    "get",
+    "rise",
+]
 
 
 def random_word_strings(count: int, seed: int = 1234) -> list[str]:

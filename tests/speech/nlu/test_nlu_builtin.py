@@ -120,3 +120,11 @@ def test_any_unicode_text_parses_without_crashing(text: str) -> None:
 
 
 _FUZZ_PARSER = load_intent_parser()
+
+
+def test_snips_engine_reports_clearly_when_unavailable(monkeypatch: pytest.MonkeyPatch) -> None:
+    from appliance.speech.nlu.snips_engine import PYTHON_ENV_VAR, SnipsUnavailable
+
+    monkeypatch.setenv(PYTHON_ENV_VAR, "/nonexistent/python3.8")
+    with pytest.raises(SnipsUnavailable, match=r"CPython 3\.7/3\.8 x86_64.*make nlu-snips-venv"):
+        load_intent_parser(engine="snips")

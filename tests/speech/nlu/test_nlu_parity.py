@@ -53,13 +53,17 @@ def engines() -> tuple[BuiltinIntentParser, SnipsIntentParser]:
     snips.close()
 
 
-def test_snips_engine_is_the_real_package(engines: tuple[BuiltinIntentParser, SnipsIntentParser]) -> None:
+def test_snips_engine_is_the_real_package(
+    engines: tuple[BuiltinIntentParser, SnipsIntentParser],
+) -> None:
     _, snips = engines
     assert snips.versions["snips_nlu"] == "0.20.2"
     assert snips.versions["python"].startswith(("3.7.", "3.8."))
 
 
-def test_decisions_agree_with_real_snips(engines: tuple[BuiltinIntentParser, SnipsIntentParser]) -> None:
+def test_decisions_agree_with_real_snips(
+    engines: tuple[BuiltinIntentParser, SnipsIntentParser],
+) -> None:
     builtin, snips = engines
     inputs = _parity_inputs()
     assert len(inputs) >= 200
@@ -86,8 +90,10 @@ def test_decisions_agree_with_real_snips(engines: tuple[BuiltinIntentParser, Sni
     out = REPO / "out"
     out.mkdir(exist_ok=True)
     (out / "nlu_parity.json").write_text(json.dumps(report, indent=2))
-    print(f"\nNLU parity over {len(inputs)} inputs: raw {report['raw_decision_agreement']:.1%}, "
-          f"final {report['final_decision_agreement']:.1%}, max |dp| {max_probability_gap:.2e}")
+    print(
+        f"\nNLU parity over {len(inputs)} inputs: raw {report['raw_decision_agreement']:.1%}, "
+        f"final {report['final_decision_agreement']:.1%}, max |dp| {max_probability_gap:.2e}"
+    )
     assert disagreements == []
     assert sum(final_agree) == len(inputs)
     # Measured: identical to ~1e-15 for every class but one ("sit", up to 2.2e-3), where the
