@@ -196,7 +196,9 @@ def main() -> int:
             latencies.append(time.perf_counter() - t0)
     print(
         f"parse latency over {len(latencies)} calls: "
-        f"p50 {_percentile(latencies, 0.5) * 1e6:.1f} us, p99 {_percentile(latencies, 0.99) * 1e6:.1f} us, max {max(latencies) * 1e6:.1f} us"
+        f"p50 {_percentile(latencies, 0.5) * 1e6:.1f} us, "
+        f"p99 {_percentile(latencies, 0.99) * 1e6:.1f} us, "
+        f"max {max(latencies) * 1e6:.1f} us"
     )
 
     correct = wrong = missed = 0
