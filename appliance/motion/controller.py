@@ -204,8 +204,8 @@ class MotionController:
         """One control period: closed-loop checks, then the next limited setpoint."""
         q_meas = np.asarray(measured_angle_deg, dtype=float)
         v_meas = np.asarray(measured_velocity_deg_s, dtype=float)
-        if q_meas.shape != (N_JOINTS,) or not (np.all(np.isfinite(q_meas))
-                                               and np.all(np.isfinite(v_meas))):
+        if (q_meas.shape != (N_JOINTS,) or v_meas.shape != (N_JOINTS,)
+                or not math.isfinite(float(q_meas.sum() + v_meas.sum()))):
             self.fault("measured angles or velocities invalid")
             q_meas = self._last_meas
             v_meas = np.zeros(N_JOINTS)
@@ -229,7 +229,7 @@ class MotionController:
                 lams = [1.0, 1.0, 1.0]
             self.cpg.step(dt, *lams)
             self._lam = lams[2]
-            q_walk = self.walking.angles_deg(self.cpg.theta_array(), self.cpg.r)
+            q_walk = self.walking.angles_deg(np.array(self.cpg.theta), self.cpg.r)
             base = self._anchor_deg if state == "initiation" else self.stand_posture_deg
             q_des = base + self._lam * (q_walk - base)
         elif state in ("standing_up", "sitting_down"):
@@ -246,7 +246,7 @@ class MotionController:
         self._last_cmd = q_cmd
         self._check_tracking(q_cmd, q_meas)
         return Tick(self._tick * dt, state, self._lam, self.cpg.omega, self.cpg.r,
-                    self.cpg.theta_array(), np.array(q_des, dtype=float), q_cmd, hold)
+                    np.array(self.cpg.theta), np.array(q_des, dtype=float), q_cmd, hold)
 
     def _supervise(self, q_meas: np.ndarray, v_meas: np.ndarray) -> None:
         """Closed-loop completion of motions, and their timeouts."""

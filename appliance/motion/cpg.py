@@ -31,7 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from appliance.motion.config import CpgConfig
-from appliance.motion.joints import LEG_OF_JOINT, N_JOINTS
+from appliance.motion.joints import LEG_OF_JOINT
 
 _EPS = 1e-9
 
@@ -94,15 +94,13 @@ class Cpg:
     def _derivatives(self, theta: list[float], om: float, om_d: float, r: float, r_d: float,
                      lam: float) -> tuple[list[float], float, float, float, float]:
         c = self.config
-        p = self._p
         # all-to-all coupling with uniform strength v, in O(N) through the order parameter:
         # sum_j sin(psi_i - psi_j) = sin(psi_i) sum cos(psi_j) - cos(psi_i) sum sin(psi_j)
-        psi = [theta[i] - p[i] for i in range(N_JOINTS)]
+        psi = [t - p for t, p in zip(theta, self._p, strict=True)]
         s = [math.sin(x) for x in psi]
         co = [math.cos(x) for x in psi]
-        sum_s, sum_c = sum(s), sum(co)
-        v = c.coupling
-        d_theta = [om - v * (s[i] * sum_c - co[i] * sum_s) for i in range(N_JOINTS)]
+        vc, vs = c.coupling * sum(co), c.coupling * sum(s)
+        d_theta = [om - (si * vc - ci * vs) for si, ci in zip(s, co, strict=True)]
         bw, br = c.beta_omega, c.beta_r
         om_dd = lam * bw * (bw / 4.0 * (self.omega_target - om) - om_d)
         r_dd = lam * br * (br / 4.0 * (self.amplitude_target - r) - r_d)
@@ -112,19 +110,20 @@ class Cpg:
         """One RK4 step; ``lam*`` is the ramp at the start, middle and end of the step."""
         th, om, omd, r, rd = self.theta, self.omega, self.omega_dot, self.r, self.r_dot
         h = dt_s
+        h2 = h / 2
         k1 = self._derivatives(th, om, omd, r, rd, lam0)
-        k2 = self._derivatives([th[i] + h / 2 * k1[0][i] for i in range(N_JOINTS)],
-                               om + h / 2 * k1[1], omd + h / 2 * k1[2],
-                               r + h / 2 * k1[3], rd + h / 2 * k1[4], lam_mid)
-        k3 = self._derivatives([th[i] + h / 2 * k2[0][i] for i in range(N_JOINTS)],
-                               om + h / 2 * k2[1], omd + h / 2 * k2[2],
-                               r + h / 2 * k2[3], rd + h / 2 * k2[4], lam_mid)
-        k4 = self._derivatives([th[i] + h * k3[0][i] for i in range(N_JOINTS)],
+        k2 = self._derivatives([t + h2 * d for t, d in zip(th, k1[0], strict=True)],
+                               om + h2 * k1[1], omd + h2 * k1[2],
+                               r + h2 * k1[3], rd + h2 * k1[4], lam_mid)
+        k3 = self._derivatives([t + h2 * d for t, d in zip(th, k2[0], strict=True)],
+                               om + h2 * k2[1], omd + h2 * k2[2],
+                               r + h2 * k2[3], rd + h2 * k2[4], lam_mid)
+        k4 = self._derivatives([t + h * d for t, d in zip(th, k3[0], strict=True)],
                                om + h * k3[1], omd + h * k3[2],
                                r + h * k3[3], rd + h * k3[4], lam1)
         w = h / 6.0
-        self.theta = [th[i] + w * (k1[0][i] + 2 * k2[0][i] + 2 * k3[0][i] + k4[0][i])
-                      for i in range(N_JOINTS)]
+        self.theta = [t + w * (a + 2 * b + 2 * c + d) for t, a, b, c, d
+                      in zip(th, k1[0], k2[0], k3[0], k4[0], strict=True)]
         self.omega = om + w * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
         self.omega_dot = omd + w * (k1[2] + 2 * k2[2] + 2 * k3[2] + k4[2])
         self.r = r + w * (k1[3] + 2 * k2[3] + 2 * k3[3] + k4[3])

@@ -44,14 +44,14 @@ class SafetyLimiter:
             self.non_finite += 1
             self._once("non_finite", "non-finite setpoint replaced by the previous command")
             q = np.where(np.isfinite(q), q, self.previous_deg)
-        clamped = np.clip(q, lim.min_angle_deg, lim.max_angle_deg)
+        clamped = np.minimum(np.maximum(q, lim.min_angle_deg), lim.max_angle_deg)
         out_of_range = clamped != q
         if out_of_range.any():
             self.angle_clamps += out_of_range
             self._once("angle", "setpoint clamped to the angle limits on "
                        + ",".join(j for j, b in zip(JOINTS, out_of_range, strict=True) if b))
         step = clamped - self.previous_deg
-        limited = np.clip(step, -self.max_step_deg, self.max_step_deg)
+        limited = np.minimum(np.maximum(step, -self.max_step_deg), self.max_step_deg)
         too_fast = limited != step
         if too_fast.any():
             self.rate_clamps += too_fast

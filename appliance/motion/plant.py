@@ -32,11 +32,13 @@ class PlantModel:
         h = dt_s / n
         target = np.asarray(q_cmd_deg, dtype=float)
         dv_max = cfg.max_acceleration_deg_s2 * h
+        v_max = cfg.max_velocity_deg_s
+        gain = 1.0 / cfg.time_constant_s
         q, v = self.angle_deg, self.velocity_deg_s
+        moving = ~self.frozen
+        # ufuncs rather than np.clip: np.clip's dispatch costs more than the arithmetic here
         for _ in range(n):
-            v_des = np.clip((target - q) / cfg.time_constant_s,
-                            -cfg.max_velocity_deg_s, cfg.max_velocity_deg_s)
-            v = v + np.clip(v_des - v, -dv_max, dv_max)
-            v[self.frozen] = 0.0
+            v_des = np.minimum(np.maximum((target - q) * gain, -v_max), v_max)
+            v = (v + np.minimum(np.maximum(v_des - v, -dv_max), dv_max)) * moving
             q = q + v * h
         self.angle_deg, self.velocity_deg_s = q, v
