@@ -18,7 +18,8 @@ $(STAMP): requirements.lock pyproject.toml
 venv: $(STAMP)
 
 demo: $(STAMP)
-	$(PY) -m appliance.cli demo --out out/demo
+	$(PY) -m appliance.cli simulate --script "0:stand 5:walk 15:speed_up 25:slow_down 35:stop 42:sit" \
+		--duration 50 --out out/demo/run.csv --plot out/demo/run.png
 
 test: $(STAMP)
 	$(PY) -m pytest
