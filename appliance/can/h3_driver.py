@@ -39,6 +39,8 @@ from appliance.can.config import CanConfig
 
 log = logging.getLogger(__name__)
 
+SEND_TIMEOUT_S = 0.002
+
 
 # --- configuration ---------------------------------------------------------------------
 
@@ -211,6 +213,7 @@ class H3Driver:
         self._bus_factory = bus_factory
         self._clock = clock
         self._send_lock = threading.Lock()
+        self._event_lock = threading.Lock()
         self._assembler = p.BurstAssembler()
         self.stats = DriverStats()
         self.mode = DriveMode.UNCONFIGURED
@@ -246,7 +249,8 @@ class H3Driver:
         self._bus.set_filters(feedback_filters())  # type: ignore[arg-type]
 
     def _emit(self, event: DriverEvent) -> None:
-        self._events.append(event)
+        with self._event_lock:
+            self._events.append(event)
         level = logging.WARNING if isinstance(event, (*FAULT_EVENTS, BatteryLow)) else (
             logging.INFO)
         log.log(level, "H3 link: %s", event)
@@ -267,12 +271,20 @@ class H3Driver:
             if self.mode is DriveMode.HOLD:
                 self.hold()  # the hold latched while the bus was down, now on the wire
 
-    def _send(self, frame: p.Frame) -> bool:
+    def _send(self, frame: p.Frame, *, only_in_position: bool = False,
+              set_mode: DriveMode | None = None) -> bool:
+        """Put one frame on the bus. Mode checks and changes happen under the send lock, so
+        once a hold frame is out no setpoint can follow it."""
         msg = can.Message(arbitration_id=frame.arbitration_id, data=frame.data,
                           is_extended_id=False)
         try:
             with self._send_lock:
-                self._bus.send(msg, timeout=0.005)
+                if set_mode is not None:
+                    self.mode = set_mode
+                if only_in_position and self.mode is not DriveMode.POSITION:
+                    return False
+                # A full transmit queue (no node acknowledging) must not eat the 10 ms cycle.
+                self._bus.send(msg, timeout=SEND_TIMEOUT_S)
         except (can.CanError, OSError) as exc:
             self._bus_failed("send", exc)
             return False
@@ -313,16 +325,16 @@ class H3Driver:
 
         Safe to call from any thread and every cycle (repeating it costs one frame).
         """
-        self.mode = DriveMode.HOLD  # first: a concurrent send_setpoints is refused from now
-        ok = self._send(p.encode_control_type(p.ControlType.STOPPED))
+        ok = self._send(p.encode_control_type(p.ControlType.STOPPED),
+                        set_mode=DriveMode.HOLD)
         self.stats.holds_sent += ok
         return ok
 
     def disable_motors_for_shutdown(self) -> bool:
         """Control type 0 (no motor voltage, joints go limp). Only for an explicit shutdown
         with the wearer seated or supported; never used as a protective stop."""
-        self.mode = DriveMode.DISABLED
-        return self._send(p.encode_control_type(p.ControlType.DISABLED))
+        return self._send(p.encode_control_type(p.ControlType.DISABLED),
+                          set_mode=DriveMode.DISABLED)
 
     def quantize(self, q_cmd_deg: npt.ArrayLike) -> list[int] | str:
         """Whole-degree setpoint for ``q_cmd_deg``, or the reason it must not be sent.
@@ -360,9 +372,7 @@ class H3Driver:
             self.hold()
             return False
         frame = p.encode_position_setpoint(values)
-        if self.mode is not DriveMode.POSITION:  # hold() from another thread meanwhile
-            return False
-        ok = self._send(frame)
+        ok = self._send(frame, only_in_position=True)  # hold() may have won meanwhile
         self.stats.setpoints_sent += ok
         dt = time.perf_counter() - t0
         self.stats.last_send_s = dt
@@ -404,9 +414,10 @@ class H3Driver:
             return False
         if not self._send(p.encode_position_setpoint(values)):
             return False
-        if not self._send(p.encode_control_type(p.ControlType.POSITION)):
+        if not self._send(p.encode_control_type(p.ControlType.POSITION),
+                          set_mode=DriveMode.POSITION):
+            self.mode = DriveMode.HOLD
             return False
-        self.mode = DriveMode.POSITION
         log.info("position control enabled from %s deg", values)
         return True
 
@@ -495,7 +506,8 @@ class H3Driver:
                                         now + 0.5 * cfg.control_period_s)
         self._check_loss(now)
         self._last_cycle_s = now
-        events, self._events = tuple(self._events), []
+        with self._event_lock:
+            events, self._events = tuple(self._events), []
         latest = self._latest
         age = now - latest.timestamp_s if latest is not None else float("inf")
         return Cycle(now, clocked_by_burst, fresh, latest, age, not self._lost, self.mode,

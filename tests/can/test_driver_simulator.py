@@ -476,3 +476,28 @@ def test_control_socket_round_trip(tmp_path) -> None:  # type: ignore[no-untyped
         server.close()
         sb.shutdown()
         hb.shutdown()
+
+
+def test_hold_from_another_thread_is_never_followed_by_a_setpoint(rig: Rig) -> None:
+    fb = rig.driver.start()
+    q = np.array(fb.angles_deg, dtype=float)
+    t0 = time.time()
+    stop = threading.Event()
+
+    def loop() -> None:
+        while not stop.is_set():
+            rig.driver.send_setpoints(q)  # as fast as possible: worst case for the race
+
+    worker = threading.Thread(target=loop)
+    worker.start()
+    time.sleep(0.05)
+    rig.driver.hold()  # the e-stop button's thread
+    time.sleep(0.05)
+    stop.set()
+    worker.join()
+    time.sleep(0.05)
+    host = rig.wire.host_frames(t0)
+    ids = [f[1] for f in host]
+    i_hold = next(i for i, f in enumerate(host) if f[1] == 71 and f[2] == bytes([5] * 6))
+    assert ids[:i_hold].count(72) > 10, "setpoints were flowing before the e-stop"
+    assert 72 not in ids[i_hold:]
