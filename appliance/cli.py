@@ -20,6 +20,7 @@ from appliance.settings import ConfigError
 # Modules that provide subcommands, in help order.
 COMMAND_MODULES: tuple[str, ...] = (
     "appliance.motion.cli",
+    "appliance.runtime.cli",
     "appliance.can.cli",
 )
 
