@@ -22,6 +22,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "appliance.motion.cli",
     "appliance.runtime.cli",
     "appliance.can.cli",
+    "appliance.config_check",
 )
 
 
