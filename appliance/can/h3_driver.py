@@ -40,6 +40,7 @@ from appliance.can.config import CanConfig
 log = logging.getLogger(__name__)
 
 SEND_TIMEOUT_S = 0.002
+MAX_BACKLOG_FRAMES = 1000  # bounds the drain of a backlog (100 bursts)
 
 
 # --- configuration ---------------------------------------------------------------------
@@ -195,6 +196,7 @@ class DriverStats:
     holds_sent: int = 0
     feedback_losses: int = 0
     recovery_resends: int = 0
+    stale_bursts_skipped: int = 0  # bursts superseded by a newer one already queued
     bus_reopens: int = 0
     last_send_s: float = 0.0  # encode + send of the last setpoint frame (benchmark hook)
     max_send_s: float = 0.0
@@ -495,6 +497,8 @@ class H3Driver:
             if fresh is not None:
                 clocked_by_burst = True
                 break
+        if fresh is not None:
+            fresh = self._drain_backlog(fresh)
         now = self._clock()
         if fresh is not None:
             self._on_feedback(fresh)
@@ -512,6 +516,27 @@ class H3Driver:
         age = now - latest.timestamp_s if latest is not None else float("inf")
         return Cycle(now, clocked_by_burst, fresh, latest, age, not self._lost, self.mode,
                      events)
+
+    def _drain_backlog(self, fresh: p.Feedback) -> p.Feedback:
+        """If the loop fell behind, newer bursts are already queued in the socket: use the
+        newest, so the controller never acts on feedback a cycle old (counted as skipped)."""
+        for _ in range(MAX_BACKLOG_FRAMES):
+            try:
+                msg = self._bus.recv(timeout=0.0)
+            except (can.CanError, OSError):
+                break
+            if msg is None:
+                break
+            result = self._assembler.add(msg, self._clock())
+            for r in result if isinstance(result, list) else [result]:
+                if isinstance(r, p.Rejection):
+                    if self.stats.rejections.add(r):
+                        log.warning("H3 feedback rejected (%s): %s; counting, logged once "
+                                    "per kind", r.kind.value, r.detail)
+                elif isinstance(r, p.Feedback):
+                    self.stats.stale_bursts_skipped += 1
+                    fresh = r
+        return fresh
 
     def _recv(self, timeout_s: float) -> can.Message | None:
         try:

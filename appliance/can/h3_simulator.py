@@ -216,7 +216,7 @@ class H3Simulator:
                                     decoded.kind.value, decoded.detail)
                 return
             if isinstance(decoded, p.ControlTypeCommand):
-                self._apply_control_types(decoded.types)
+                self._apply_control_types(decoded.types, now)
             elif isinstance(decoded, p.PositionSetpointCommand):
                 self._apply_setpoint(np.array(decoded.setpoint_deg, dtype=float), now)
             elif isinstance(decoded, p.AcceptedAnglesCommand):
@@ -224,8 +224,11 @@ class H3Simulator:
             else:
                 self.comm_mode = decoded.mode
 
-    def _apply_control_types(self, types: tuple[p.ControlType, ...]) -> None:
+    def _apply_control_types(self, types: tuple[p.ControlType, ...], now: float) -> None:
         angle = self.plant.angle_deg
+        if (any(t == p.ControlType.POSITION for t in types) and self._setpoint is not None
+                and now - self._setpoint_t > self.setpoint_timeout_s):
+            self._timed_out = True  # a stale setpoint is never a target: hold until a new one
         for j, new in enumerate(types):
             old = self.control_types[j]
             if new in _UNMODELLED_TYPES:
@@ -289,7 +292,8 @@ class H3Simulator:
 
     def _step_joints(self, now: float, dt: float) -> None:
         angle = self.plant.angle_deg
-        if (self._setpoint is not None and not self._timed_out
+        following = any(t == p.ControlType.POSITION for t in self.control_types)
+        if (following and self._setpoint is not None and not self._timed_out
                 and now - self._setpoint_t > self.setpoint_timeout_s):
             self._timed_out = True
             self.stats.setpoint_timeouts += 1

@@ -501,3 +501,40 @@ def test_hold_from_another_thread_is_never_followed_by_a_setpoint(rig: Rig) -> N
     i_hold = next(i for i, f in enumerate(host) if f[1] == 71 and f[2] == bytes([5] * 6))
     assert ids[:i_hold].count(72) > 10, "setpoints were flowing before the e-stop"
     assert 72 not in ids[i_hold:]
+
+
+def test_simulator_never_targets_a_stale_setpoint() -> None:
+    sim, sb, hb = _sim_only("stand")
+    try:
+        _cmd(sim, p.encode_position_setpoint([10] * 6))  # arrives while holding
+        time.sleep(0.08)  # older than the 50 ms setpoint timeout
+        _cmd(sim, p.encode_control_type(p.ControlType.POSITION))
+        for _ in range(30):
+            sim.tick()
+        assert np.allclose(sim.angle_deg, 0.0, atol=1e-6), "held, did not jump to 10"
+        _cmd(sim, p.encode_position_setpoint([2] * 6))
+        for _ in range(30):
+            _cmd(sim, p.encode_position_setpoint([2] * 6))
+            sim.tick()
+        assert np.allclose(sim.angle_deg, 2.0, atol=0.2), "follows fresh setpoints"
+    finally:
+        sb.shutdown()
+        hb.shutdown()
+
+
+def test_a_backlog_of_bursts_yields_the_newest() -> None:
+    ch = f"backlog{next(_channels)}"
+    host, exo = (can.Bus(interface="virtual", channel=ch) for _ in range(2))
+    try:
+        drv = d.H3Driver(host, driver_config())
+        for k in range(5):  # five cycles queued while the loop was stalled
+            for f in [*(p.encode_leg_triplet(i, float(k), 0.0, 0.0) for i in range(50, 58)),
+                      p.encode_foot_switches((0, 0, 0, 0), 19.2), p.encode_status(0, k / 100)]:
+                exo.send(can.Message(arbitration_id=f.arbitration_id, data=f.data,
+                                     is_extended_id=False))
+        c = drv.wait_cycle()
+        assert c.feedback is not None and c.feedback.angles_deg[0] == 4.0
+        assert drv.stats.stale_bursts_skipped == 4
+    finally:
+        host.shutdown()
+        exo.shutdown()
