@@ -106,6 +106,12 @@ class Section:
             raise self.error(name, f"must be <= {max_value:g}, got {value:g}")
         return value
 
+    def positive(self, name: str, default: float | None = None, *,
+                 max_value: float | None = None) -> float:
+        """A number > 0 (periods, gains, limits)."""
+        return self.number(name, default, min_value=0.0, exclusive_min=True,
+                           max_value=max_value)
+
     def integer(
         self, name: str, default: int | None = None, *, min_value: int | None = None,
         max_value: int | None = None,

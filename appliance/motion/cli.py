@@ -9,7 +9,7 @@ from pathlib import Path
 from appliance.cli import CommandError
 
 
-def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("simulate", help="run a scripted session against the plant model")
     p.add_argument("--script", required=True,
                    help='intents at times in seconds, e.g. "0:stand 5:walk 35:stop"')

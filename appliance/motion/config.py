@@ -166,14 +166,13 @@ def load_profile(name_or_path: str, config_dir: Path | None = None) -> Trajector
 
 def _cpg(sec: Section) -> CpgConfig:
     d = CpgConfig()
-    pos = {"min_value": 0.0, "exclusive_min": True}
     cfg = CpgConfig(
         coupling=sec.number("coupling", d.coupling, min_value=0.0, max_value=5.0),
         phase_offset_between_legs_rad=sec.number(
             "phase_offset_between_legs_rad", d.phase_offset_between_legs_rad,
             min_value=-2 * math.pi, max_value=2 * math.pi),
-        omega0_rad_s=sec.number("omega0_rad_s", d.omega0_rad_s, **pos),
-        amplitude0=sec.number("amplitude0", d.amplitude0, **pos),
+        omega0_rad_s=sec.positive("omega0_rad_s", d.omega0_rad_s),
+        amplitude0=sec.positive("amplitude0", d.amplitude0),
         theta_right0_rad=sec.number("theta_right0_rad", d.theta_right0_rad,
                                     min_value=-10.0, max_value=10.0),
         theta_left0_rad=sec.number("theta_left0_rad", d.theta_left0_rad,
@@ -184,11 +183,11 @@ def _cpg(sec: Section) -> CpgConfig:
         beta_r=sec.number("beta_r", d.beta_r, min_value=1.0, max_value=100.0),
         ramp_period_s=sec.number("ramp_period_s", d.ramp_period_s, min_value=0.5,
                                  max_value=10.0),
-        omega_min_rad_s=sec.number("omega_min_rad_s", d.omega_min_rad_s, **pos),
-        omega_max_rad_s=sec.number("omega_max_rad_s", d.omega_max_rad_s, **pos,
+        omega_min_rad_s=sec.positive("omega_min_rad_s", d.omega_min_rad_s),
+        omega_max_rad_s=sec.positive("omega_max_rad_s", d.omega_max_rad_s,
                                    max_value=2 * math.pi),
-        amplitude_min=sec.number("amplitude_min", d.amplitude_min, **pos),
-        amplitude_max=sec.number("amplitude_max", d.amplitude_max, **pos, max_value=1.5),
+        amplitude_min=sec.positive("amplitude_min", d.amplitude_min),
+        amplitude_max=sec.positive("amplitude_max", d.amplitude_max, max_value=1.5),
     )
     sec.reject_unknown()
     if cfg.omega_min_rad_s > cfg.omega_max_rad_s:
@@ -231,12 +230,11 @@ def _limits(sec: Section, dt_s: float) -> JointLimits:
 
 def _plant(sec: Section) -> PlantConfig:
     d = PlantConfig()
-    pos = {"min_value": 0.0, "exclusive_min": True}
     cfg = PlantConfig(
-        time_constant_s=sec.number("time_constant_s", d.time_constant_s, **pos, max_value=1.0),
-        max_velocity_deg_s=sec.number("max_velocity_deg_s", d.max_velocity_deg_s, **pos),
-        max_acceleration_deg_s2=sec.number("max_acceleration_deg_s2",
-                                           d.max_acceleration_deg_s2, **pos),
+        time_constant_s=sec.positive("time_constant_s", d.time_constant_s, max_value=1.0),
+        max_velocity_deg_s=sec.positive("max_velocity_deg_s", d.max_velocity_deg_s),
+        max_acceleration_deg_s2=sec.positive("max_acceleration_deg_s2",
+                                           d.max_acceleration_deg_s2),
     )
     sec.reject_unknown()
     return cfg

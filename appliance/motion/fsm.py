@@ -123,5 +123,5 @@ def state_diagram_mermaid() -> str:
     model = FsmModel()
     machine = build_machine(model, "sit", machine_cls=GraphMachine, graph_engine="mermaid",
                             show_conditions=False)
-    graph: Any = machine.get_graph()  # type: ignore[attr-defined]
+    graph: Any = machine.get_graph()
     return str(graph.draw(None))

@@ -78,7 +78,7 @@ class SimulationResult:
 def simulate(config: MotionConfig, script: Iterable[tuple[float, str]], duration_s: float
              ) -> SimulationResult:
     dt = config.control_period_s
-    n = int(round(duration_s / dt))
+    n = round(duration_s / dt)
     ctl = MotionController(config)
     plant = PlantModel(config.plant, ctl.limiter.previous_deg)
     pending = list(script)

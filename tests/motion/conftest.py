@@ -23,7 +23,7 @@ class Rig:
 
     def run(self, seconds: float) -> list[Tick]:
         out = []
-        for _ in range(int(round(seconds / self.ctl.dt_s))):
+        for _ in range(round(seconds / self.ctl.dt_s)):
             tick = self.ctl.step(self.plant.angle_deg, self.plant.velocity_deg_s)
             self.plant.step(tick.q_cmd_deg, self.ctl.dt_s)
             out.append(tick)

@@ -63,7 +63,7 @@ def test_rk4_error_against_fine_reference(cfg) -> None:
         cpg = Cpg(cfg.cpg)
         cpg.theta[4] += 0.7
         cpg.apply_speed(cpg.propose_speed("speed_up"))
-        for _ in range(int(round(10 / h))):
+        for _ in range(round(10 / h)):
             cpg.step(h, 1.0, 1.0, 1.0)
         return cpg
 

@@ -37,7 +37,7 @@ def rig_in(cfg, state: str) -> Rig:
     }.get(state, [])
     for intent in setup:
         assert rig.ctl.handle_intent(intent).accepted
-        rig.run(2.5 if (state == "walk" or intent == "walk" and "stop" in setup) else 0.2)
+        rig.run(2.5 if (state == "walk" or (intent == "walk" and "stop" in setup)) else 0.2)
     if state == "held":
         rig.ctl.fault("test fault")
     rig.run(0.05)
