@@ -227,6 +227,7 @@ class H3Driver:
         self._last_resend_s = -1e9
         self._bus_down_since_s: float | None = None
         self._last_reopen_s = -1e9
+        self._last_probe_s = -1e9
         self._failed_joint: int | None = None
         self._blocked = False
         self._battery_low = False
@@ -509,6 +510,10 @@ class H3Driver:
             self._next_deadline_s = max(self._next_deadline_s + cfg.control_period_s,
                                         now + 0.5 * cfg.control_period_s)
         self._check_loss(now)
+        if (self._bus_down_since_s is not None
+                and now - self._last_probe_s >= cfg.bus_retry_period_s):
+            self._last_probe_s = now
+            self._fault_hold()  # probe with the one frame that is always safe to send
         self._last_cycle_s = now
         with self._event_lock:
             events, self._events = tuple(self._events), []
@@ -546,9 +551,9 @@ class H3Driver:
             time.sleep(max(0.0, min(timeout_s, self.config.control_period_s)))
             self._maybe_reopen(self._clock())
             return None
-        if msg is not None:
-            self._bus_alive()
-        elif self._bus_down_since_s is not None:
+        # A received frame does not prove the bus is up (it may have been queued before the
+        # interface went down): only a successful send clears the down state.
+        if msg is None and self._bus_down_since_s is not None:
             self._maybe_reopen(self._clock())
         return msg
 

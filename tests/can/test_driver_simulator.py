@@ -345,13 +345,15 @@ def test_interface_down_is_reported_holds_and_reopens() -> None:
         r.driver.bus.shutdown()  # python-can: any operation now raises CanOperationError
         sent = r.driver.send_setpoints(r.sim.angle_deg)
         assert sent is False
-        c = r.driver.wait_cycle()
-        kinds = {type(e) for e in c.events}
-        assert {d.BusError, d.InterfaceDown} <= kinds
         assert r.driver.mode is d.DriveMode.HOLD
         cycles = r.run_until(lambda c: any(isinstance(e, d.InterfaceUp) for e in c.events))
+        kinds = [type(e) for c in cycles for e in c.events]
+        assert kinds.index(d.BusError) < kinds.index(d.InterfaceDown) < kinds.index(
+            d.InterfaceUp)
         assert r.driver.stats.bus_reopens >= 1
         assert cycles[-1].mode is d.DriveMode.HOLD, "the bus coming back never moves"
+        r.cycles(3)
+        assert r.driver.mode is d.DriveMode.HOLD
     finally:
         close(r)
 
