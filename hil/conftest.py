@@ -12,7 +12,7 @@ import os
 
 import pytest
 
-from hil.suite import IN_VM_ENV, LISTING_ENV, unavailable_banner
+from hil.suite import IN_VM_ENV, LISTING_ENV, measurements_report, unavailable_banner
 
 collect_ignore: list[str] = []
 if os.environ.get(IN_VM_ENV) != "1" and os.environ.get(LISTING_ENV) != "1":
@@ -20,6 +20,11 @@ if os.environ.get(IN_VM_ENV) != "1" and os.environ.get(LISTING_ENV) != "1":
 
 
 def pytest_terminal_summary(terminalreporter: pytest.TerminalReporter) -> None:
+    lines = measurements_report()
+    if lines:
+        terminalreporter.write_sep("-", "measured inside the vcan VM")
+        for line in lines:
+            terminalreporter.write_line(line)
     banner = unavailable_banner()
     if banner:
         terminalreporter.write_sep("!", "HIL tests NOT RUN", red=True, bold=True)

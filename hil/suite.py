@@ -74,10 +74,21 @@ class InsideOutcome:
     duration_s: float
 
 
+@dataclass(frozen=True)
+class Measurement:
+    """A number a test measured inside the VM (latency, rate), printed after the run."""
+
+    name: str
+    value: float
+    unit: str
+    nodeid: str
+
+
 @dataclass
 class SuiteRun:
     exit_code: int | None
     outcomes: dict[str, InsideOutcome] = field(default_factory=dict)
+    measurements: list[Measurement] = field(default_factory=list)
     console: str = ""
     boot_s: float | None = None
     wall_s: float = 0.0
@@ -95,6 +106,8 @@ def parse_results(lines: Iterable[str]) -> dict[str, InsideOutcome]:
         if not line:
             continue
         rec = json.loads(line)
+        if "metric" in rec:
+            continue
         nodeid, outcome = rec["nodeid"], rec["outcome"]
         detail, duration = rec.get("detail", ""), float(rec.get("duration_s", 0.0))
         prev = merged.get(nodeid)
@@ -112,6 +125,28 @@ def parse_results(lines: Iterable[str]) -> dict[str, InsideOutcome]:
             new_outcome, new_detail = "passed", ""
         merged[nodeid] = InsideOutcome(nodeid, new_outcome, new_detail, prev.duration_s + duration)
     return merged
+
+
+def parse_measurements(lines: Iterable[str]) -> list[Measurement]:
+    out = []
+    for line in lines:
+        if line.strip():
+            rec = json.loads(line)
+            if "metric" in rec:
+                out.append(Measurement(rec["metric"], float(rec["value"]), rec["unit"],
+                                       rec.get("nodeid", "")))
+    return out
+
+
+_measurements: list[Measurement] = []
+
+
+def note_measurements(items: Iterable[Measurement]) -> None:
+    _measurements.extend(items)
+
+
+def measurements_report() -> list[str]:
+    return [f"{m.name}: {m.value:.4g} {m.unit}   ({m.nodeid})" for m in _measurements]
 
 
 def run_suite_in_vm(selected: Sequence[str], job_dir: Path, log_path: Path) -> SuiteRun:
@@ -141,5 +176,11 @@ def run_suite_in_vm(selected: Sequence[str], job_dir: Path, log_path: Path) -> S
         return SuiteRun(None, error=str(exc), wall_s=time.monotonic() - started)
     finally:
         echo.close()
-    outcomes = parse_results(results.read_text().splitlines()) if results.is_file() else {}
-    return SuiteRun(result.exit_code, outcomes, result.console, result.boot_s, result.wall_s)
+    lines = results.read_text().splitlines() if results.is_file() else []
+    run = SuiteRun(result.exit_code, parse_results(lines), parse_measurements(lines),
+                   result.console, result.boot_s, result.wall_s)
+    if result.boot_s is not None:
+        run.measurements.insert(0, Measurement("vm boot to command", result.boot_s, "s", ""))
+    run.measurements.append(Measurement("vm total (boot + suite)", result.wall_s, "s", ""))
+    note_measurements(run.measurements)
+    return run

@@ -18,9 +18,6 @@ from hil.suite import IN_VM_ENV, RESULTS_ENV
 
 
 def pytest_runtest_logreport(report: pytest.TestReport) -> None:
-    path = os.environ.get(RESULTS_ENV)
-    if not path:
-        return
     outcome = report.outcome
     detail = ""
     if report.failed:
@@ -34,9 +31,25 @@ def pytest_runtest_logreport(report: pytest.TestReport) -> None:
         "detail": detail[-6000:],
         "duration_s": report.duration,
     }
-    with open(path, "a") as fh:
-        fh.write(json.dumps(record) + "\n")
-        fh.flush()
+    _append(record)
+
+
+def _append(record: dict[str, object]) -> None:
+    path = os.environ.get(RESULTS_ENV)
+    if path:
+        with open(path, "a") as fh:
+            fh.write(json.dumps(record) + "\n")
+
+
+@pytest.fixture
+def measured(request: pytest.FixtureRequest) -> Callable[[str, float, str], None]:
+    """Record a number measured in the VM; the host prints it after the run (docs/hil.md)."""
+
+    def record(name: str, value: float, unit: str) -> None:
+        print(f"measured {name}: {value:.4g} {unit}")
+        _append({"metric": name, "value": value, "unit": unit, "nodeid": request.node.nodeid})
+
+    return record
 
 
 @pytest.fixture(scope="session", autouse=True)

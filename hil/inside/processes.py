@@ -1,0 +1,95 @@
+"""The appliance's own processes, started inside the VM exactly as systemd would run them.
+
+Each is ``python -m appliance.cli SUBCOMMAND ...`` from the project's venv, with its output
+in a log file the test can quote on failure. Start-up is slow in the VM (Python runs ~15x
+slower under software emulation), so every wait here polls for a condition with a generous
+deadline instead of sleeping a fixed time.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+from hil.suite import PROJECT_DIR
+
+START_TIMEOUT_S = 90.0  # a cold Python start with numpy under TCG on a loaded host
+STOP_TIMEOUT_S = 20.0
+
+
+class ExovoiceProcess:
+    """One running ``exovoice`` subcommand with its log."""
+
+    def __init__(self, name: str, args: Sequence[str], log_path: Path,
+                 env: dict[str, str] | None = None) -> None:
+        self.name = name
+        self.args = list(args)
+        self.log_path = log_path
+        self._log = log_path.open("ab")
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "appliance.cli", "-v", *args],
+            cwd=PROJECT_DIR, stdout=self._log, stderr=subprocess.STDOUT,
+            env=dict(os.environ, **(env or {})),
+        )  # fmt: skip
+
+    @property
+    def pid(self) -> int:
+        return self.proc.pid
+
+    def alive(self) -> bool:
+        return self.proc.poll() is None
+
+    def log_text(self) -> str:
+        self._log.flush()
+        return self.log_path.read_text(errors="replace")
+
+    def describe(self) -> str:
+        status = "running" if self.alive() else f"exited {self.proc.returncode}"
+        return f"--- {self.name} ({status}) log tail ---\n{self.log_text()[-3000:]}"
+
+    def signal(self, sig: int) -> None:
+        if self.alive():
+            self.proc.send_signal(sig)
+
+    def kill(self) -> None:
+        """SIGKILL: the process gets no chance to clean up (a crash, an OOM kill)."""
+        self.signal(signal.SIGKILL)
+        self.proc.wait(timeout=STOP_TIMEOUT_S)
+
+    def stop(self) -> int:
+        """SIGTERM (what systemd sends), then SIGKILL if it does not exit."""
+        self.signal(signal.SIGTERM)
+        try:
+            self.proc.wait(timeout=STOP_TIMEOUT_S)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait()
+        self._log.close()
+        return int(self.proc.returncode)
+
+
+def wait_for(condition: Callable[[], Any], timeout_s: float, what: str,
+             poll_s: float = 0.05, watch: Sequence[ExovoiceProcess] = ()) -> Any:
+    """Poll until ``condition()`` is truthy; return its value, or fail saying what and why.
+
+    A watched process that dies while we wait ends the wait at once, with its log.
+    """
+    deadline = time.monotonic() + timeout_s
+    while True:
+        value = condition()
+        if value:
+            return value
+        for proc in watch:
+            if not proc.alive():
+                raise AssertionError(f"{proc.name} died while waiting for {what}\n"
+                                     + proc.describe())
+        if time.monotonic() > deadline:
+            logs = "\n".join(p.describe() for p in watch)
+            raise AssertionError(f"timed out after {timeout_s:.0f} s waiting for {what}\n{logs}")
+        time.sleep(poll_s)

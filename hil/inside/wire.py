@@ -1,0 +1,116 @@
+"""What is on the bus, read with can-utils' ``candump`` and decoded here from the H3 facts.
+
+The HIL checks decode frames independently of ``appliance.can.h3_protocol`` (straight from
+``shared/reference/exo-h3-can.md``), so an encoding mistake there cannot hide itself here.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import re
+import signal
+import subprocess
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+# Host -> exoskeleton
+CONTROL_TYPE = 71
+POSITION_SETPOINT = 72
+MIN_ANGLES = 75
+MAX_ANGLES = 80
+COMMUNICATION_MODE = 85
+HOST_IDS = frozenset({70, 71, 72, 73, 74, 75, 76, 80, 81, 82, 83, 84, 85})
+# Exoskeleton -> host (high resolution)
+RIGHT_ANGLE, LEFT_ANGLE, STATUS = 50, 51, 59
+FEEDBACK_IDS = frozenset(range(50, 60))
+
+HOLD = 5  # control type "motor stopped"
+LIMP = 0  # control type "motor disabled"
+POSITION = 1
+
+# candump -L:  (1797073386.803825) vcan0 03B#0000000002 30
+_LINE = re.compile(r"^\((\d+\.\d+)\)\s+(\S+)\s+([0-9A-Fa-f]+)#(R?)([0-9A-Fa-f]*)")
+
+
+@dataclass(frozen=True)
+class WireFrame:
+    t_s: float  # kernel receive timestamp (CLOCK_REALTIME, as candump prints it)
+    can_id: int
+    extended: bool
+    data: bytes
+
+    @property
+    def int8s(self) -> tuple[int, ...]:
+        return tuple(b - 256 if b > 127 else b for b in self.data)
+
+
+def parse_candump_log(text: str) -> list[WireFrame]:
+    frames = []
+    for line in text.splitlines():
+        m = _LINE.match(line.strip())
+        if not m:
+            continue
+        ident = m.group(3)
+        frames.append(
+            WireFrame(float(m.group(1)), int(ident, 16), len(ident) > 3, bytes.fromhex(m.group(5)))
+        )
+    return frames
+
+
+class Candump:
+    """``candump -L CHANNEL`` running in the background, logging to a file."""
+
+    def __init__(self, channel: str, log_path: Path) -> None:
+        self.channel = channel
+        self.log_path = log_path
+        self._fh = log_path.open("w")
+        self._proc = subprocess.Popen(
+            ["candump", "-L", channel], stdout=self._fh, stderr=subprocess.STDOUT
+        )
+        time.sleep(0.2)  # let it bind before anything is sent
+
+    def frames(self) -> list[WireFrame]:
+        self._fh.flush()
+        return parse_candump_log(self.log_path.read_text())
+
+    def stop(self) -> list[WireFrame]:
+        if self._proc.poll() is None:
+            self._proc.send_signal(signal.SIGINT)
+            try:
+                self._proc.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                self._proc.kill()
+                self._proc.wait()
+        self._fh.close()
+        return parse_candump_log(self.log_path.read_text())
+
+
+@contextlib.contextmanager
+def candump(channel: str, log_path: Path) -> Iterator[Candump]:
+    dump = Candump(channel, log_path)
+    try:
+        yield dump
+    finally:
+        dump.stop()
+
+
+def cansend(channel: str, can_id: int, data: bytes) -> None:
+    """Send one frame with can-utils' ``cansend`` (what a person would type)."""
+    frame = f"{can_id:03X}#{data.hex().upper()}"
+    subprocess.run(["cansend", channel, frame], check=True, timeout=30)
+
+
+def bursts(frames: list[WireFrame]) -> list[list[WireFrame]]:
+    """Group exoskeleton feedback into bursts, each closed by a status frame (59)."""
+    out: list[list[WireFrame]] = []
+    current: list[WireFrame] = []
+    for f in frames:
+        if f.can_id in FEEDBACK_IDS and not f.extended:
+            current.append(f)
+            if f.can_id == STATUS:
+                out.append(current)
+                current = []
+    return out
+
