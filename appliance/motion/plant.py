@@ -14,7 +14,8 @@ import numpy as np
 from appliance.motion.config import PlantConfig
 from appliance.motion.joints import N_JOINTS
 
-_SUBSTEP_S = 0.0025  # integrate at 400 Hz so the 100 Hz caller sees smooth, stable dynamics
+# integrate at 200 Hz: h = tau/10 keeps explicit Euler accurate and stable for the 100 Hz caller
+_SUBSTEP_S = 0.005
 
 
 class PlantModel:
