@@ -98,3 +98,24 @@ def test_signal_fault_blinks_the_fault_led_and_logs(tmp_path: Path,
     assert states[-1] is False
     assert any("will not move" in r.getMessage() and "bad file" in r.getMessage()
                for r in caplog.records)
+
+
+def test_led_on_a_moved_hat_interrupt_pin_is_refused(boot_partition: Path) -> None:
+    """[gpio] and [image.can_hat] are each valid alone; together they would share a pin."""
+    text = boot_partition.read_text()
+    assert "led_ready_pin = 5" in text
+    boot_partition.write_text(text.replace("interrupt_gpio = 25", "interrupt_gpio = 5"))
+    result = check_config(boot_partition)
+    assert not result.ok
+    assert "gpio.led_ready_pin" in result.message and "interrupt" in result.message
+
+
+def test_fault_led_pin_comes_from_the_gpio_table(boot_partition: Path) -> None:
+    from appliance.config_check import fault_led_gpio
+
+    text = boot_partition.read_text()
+    assert "led_fault_pin = 26" in text
+    boot_partition.write_text(text.replace("led_fault_pin = 26", "led_fault_pin = 21"))
+    assert fault_led_gpio(boot_partition) == 21
+    boot_partition.write_text("[gpio\n")  # unreadable: the documented default
+    assert fault_led_gpio(boot_partition) == DEFAULT_FAULT_LED_GPIO
