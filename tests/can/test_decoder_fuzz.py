@@ -142,3 +142,27 @@ def test_random_and_mutated_feedback_frames() -> None:
                  p.RejectKind.BURST_INCOMPLETE, p.RejectKind.NOT_CLASSIC_DATA_FRAME,
                  p.RejectKind.RUN_TIME_OUT_OF_RANGE):
         assert counter.counts.get(kind, 0) > 0, kind
+
+
+def test_host_command_decoder_on_random_frames() -> None:
+    """The simulator decodes host frames as untrusted too: never raises, and a decoded
+    command only ever carries values the reference allows."""
+    rng = random.Random(71)
+    counter = p.RejectionCounter()
+    decoded = 0
+    for _ in range(30_000):
+        arb = rng.choice([71, 72, 75, 80, 85, rng.randrange(0, 0x800)])
+        m = can.Message(arbitration_id=arb, data=rng.randbytes(rng.choice([6, 6, 6, 0, 5, 8])),
+                        is_extended_id=rng.random() < 0.05, check=False)
+        r = p.decode_host_command(m)
+        if isinstance(r, p.Rejection):
+            counter.add(r)
+            continue
+        decoded += 1
+        assert m.arbitration_id in p.HOST_COMMAND_IDS and len(m.data) == 6
+        if isinstance(r, p.ControlTypeCommand):
+            assert all(int(t) in (0, 1, 2, 3, 5, 6, 7) for t in r.types)
+        elif isinstance(r, p.CommunicationModeCommand):
+            assert int(r.mode) in (0, 1, 2, 3)
+    assert decoded > 1000 and counter.total == 30_000 - decoded
+    assert counter.counts[p.RejectKind.BAD_VALUE] > 0 and counter.counts[p.RejectKind.WRONG_DLC] > 0

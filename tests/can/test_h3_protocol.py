@@ -273,3 +273,14 @@ def test_rejection_counter_says_first_once_per_kind() -> None:
     assert c.add(r) is False
     assert c.add(p.Rejection(p.RejectKind.UNKNOWN_ID, 60, "")) is True
     assert c.as_dict() == {"unknown_id": 1, "wrong_dlc": 2} and c.total == 3
+
+
+@given(st.integers(0, 0x7FF), st.binary(max_size=8), st.booleans())
+def test_decoders_never_raise(arb: int, data: bytes, extended: bool) -> None:
+    m = can.Message(arbitration_id=arb, data=data, is_extended_id=extended)
+    fb = p.decode_feedback_frame(m)
+    assert isinstance(fb, p.Rejection | p.LegTriplet | p.FootSwitches | p.Status)
+    assert isinstance(fb, p.Rejection) or (arb in range(50, 60) and len(data) == 6
+                                           and not extended)
+    host = p.decode_host_command(m)
+    assert isinstance(host, p.Rejection) or arb in p.HOST_COMMAND_IDS
