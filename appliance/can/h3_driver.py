@@ -25,6 +25,7 @@ from __future__ import annotations
 import contextlib
 import enum
 import logging
+import math
 import threading
 import time
 from collections.abc import Callable, Sequence
@@ -238,6 +239,10 @@ class H3Driver:
         self._hi_acc = np.array(config.max_accepted_angle_deg, dtype=float)
         self._lo_cmd = np.array(config.min_command_angle_deg, dtype=float)
         self._hi_cmd = np.array(config.max_command_angle_deg, dtype=float)
+        self._lo_cmd_f = [float(v) for v in self._lo_cmd]
+        self._hi_cmd_f = [float(v) for v in self._hi_cmd]
+        self._lo_acc_i = [int(v) for v in config.min_accepted_angle_deg]
+        self._hi_acc_i = [int(v) for v in config.max_accepted_angle_deg]
         if self._lo_acc.size != p.N_JOINTS or self._lo_cmd.size != p.N_JOINTS:
             raise ValueError("accepted/command angle limits need six joints")
         self._apply_filters()
@@ -346,19 +351,26 @@ class H3Driver:
         output); it is rounded to the nearest whole degree inside the accepted angles, which
         are the limits rounded inwards, so quantizing never widens the command.
         """
-        q = np.asarray(q_cmd_deg, dtype=float).reshape(-1)
-        if q.size != p.N_JOINTS:
-            return f"need {p.N_JOINTS} angles, got {q.size}"
-        if not np.all(np.isfinite(q)):
-            return f"non-finite setpoint {q.tolist()}"
-        eps = 1e-6
-        outside = (q < self._lo_cmd - eps) | (q > self._hi_cmd + eps)
-        if np.any(outside):
-            j = int(np.argmax(outside))
-            return (f"{p.JOINT_NAMES[j]} {q[j]:.3f} deg outside limits "
-                    f"[{self._lo_cmd[j]:g}, {self._hi_cmd[j]:g}]")
-        rounded = np.array([p.round_half_away_from_zero(v) for v in q], dtype=float)
-        return [int(v) for v in np.clip(rounded, self._lo_acc, self._hi_acc)]
+        # Plain floats: six values per tick do not pay for numpy's per-call overhead.
+        try:
+            if isinstance(q_cmd_deg, np.ndarray):
+                q = q_cmd_deg.astype(float).ravel().tolist()
+            else:
+                q = [float(v) for v in np.asarray(q_cmd_deg, dtype=float).reshape(-1)]
+        except (TypeError, ValueError) as exc:
+            return f"not numeric: {exc}"
+        if len(q) != p.N_JOINTS:
+            return f"need {p.N_JOINTS} angles, got {len(q)}"
+        if not all(math.isfinite(v) for v in q):
+            return f"non-finite setpoint {q}"
+        out = []
+        for j, v in enumerate(q):
+            if not self._lo_cmd_f[j] - 1e-6 <= v <= self._hi_cmd_f[j] + 1e-6:
+                return (f"{p.JOINT_NAMES[j]} {v:.3f} deg outside limits "
+                        f"[{self._lo_cmd_f[j]:g}, {self._hi_cmd_f[j]:g}]")
+            r = p.round_half_away_from_zero(v)
+            out.append(min(max(r, self._lo_acc_i[j]), self._hi_acc_i[j]))
+        return out
 
     def send_setpoints(self, q_cmd_deg: npt.ArrayLike) -> bool:
         """Send frame 72 for the limited command ``q_cmd_deg`` (degrees, wire order).

@@ -181,7 +181,10 @@ class Frame:
 
 def _six(values: Sequence[float] | npt.ArrayLike, what: str) -> list[float]:
     try:
-        seq = [float(v) for v in np.asarray(values, dtype=float).reshape(-1)]
+        if isinstance(values, list | tuple):  # the per-tick path: skip numpy's overhead
+            seq = [float(v) for v in values]
+        else:
+            seq = [float(v) for v in np.asarray(values, dtype=float).reshape(-1)]
     except (TypeError, ValueError) as exc:
         raise EncodeError(f"{what}: not numeric ({exc})") from None
     if len(seq) != N_JOINTS:
