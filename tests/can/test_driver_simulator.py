@@ -540,3 +540,16 @@ def test_a_backlog_of_bursts_yields_the_newest() -> None:
     finally:
         host.shutdown()
         exo.shutdown()
+
+
+def test_startup_with_a_failed_joint_stays_holding() -> None:
+    r = make_rig()
+    try:
+        r.sim.fail_joint(0)
+        with pytest.raises(d.StartupError, match="state 21"):
+            r.driver.start()
+        time.sleep(0.05)
+        assert sent_setpoints(r) == []
+        assert r.sim.control_types == [p.ControlType.STOPPED] * 6
+    finally:
+        close(r)
