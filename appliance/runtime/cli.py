@@ -64,3 +64,76 @@ def register(sub: Any) -> None:
                        "It re-reads the posture and holds it; it never starts a motion.")
     _add_socket_options(p)
     p.set_defaults(func=cmd_reset)
+    register_runtime(sub)
+
+
+def cmd_motion(args: argparse.Namespace) -> int:
+    import signal
+
+    from appliance.can.h3_driver import StartupError
+    from appliance.cli import CommandError
+    from appliance.runtime.assembly import AppConfig, build_motion_runtime
+    from appliance.runtime.intent_socket import SocketSetupError
+    from appliance.runtime.sd_notify import SystemdNotifier
+
+    config = AppConfig.load(args.config)
+    try:
+        runtime = build_motion_runtime(
+            config, interface=args.interface, channel=args.channel,
+            socket_path=Path(args.socket) if args.socket else None,
+            run_log_path=Path(args.run_log) if args.run_log else None,
+            use_gpio=False if args.no_gpio else None, notifier=SystemdNotifier())
+    except SocketSetupError as exc:
+        raise CommandError(str(exc)) from None
+    except (OSError, ImportError) as exc:  # CAN interface missing, no GPIO pin factory
+        raise CommandError(f"cannot open the hardware: {exc}") from None
+    except StartupError as exc:
+        raise CommandError(str(exc)) from None
+
+    def on_signal(signum: int, _frame: object) -> None:
+        runtime.process.stop()
+
+    signal.signal(signal.SIGTERM, on_signal)
+    signal.signal(signal.SIGINT, on_signal)
+    with runtime:
+        runtime.process.run()  # in the main thread: it is the real-time loop
+    return 0
+
+
+def cmd_plot(args: argparse.Namespace) -> int:
+    from appliance.cli import CommandError
+    from appliance.runtime.run_log import plot_run_log
+
+    paths = [Path(p) for p in args.run_logs]
+    for p in paths:
+        if not p.is_file():
+            raise CommandError(f"{p}: no such run log")
+    out = Path(args.out) if args.out else paths[-1].with_suffix(".png")
+    try:
+        data = plot_run_log(paths, out, title=args.title or paths[-1].name)
+    except (ValueError, OSError) as exc:
+        raise CommandError(f"{paths[-1]}: {exc}") from None
+    print(f"wrote {out} ({data.t_s.size} ticks, {len(data.events)} events)")
+    return 0
+
+
+def register_runtime(sub: Any) -> None:
+    p = sub.add_parser("motion", help="run the 100 Hz motion process (the H3 control loop)",
+                       description="Run the motion process: intents from the socket, e-stop "
+                       "and LEDs on GPIO, the H3 on CAN. Starts holding the measured posture.")
+    p.add_argument("--config", metavar="FILE", help="appliance config (default: shipped)")
+    p.add_argument("--channel", help="CAN channel (default: can.channel)")
+    p.add_argument("--interface", choices=("socketcan", "virtual"),
+                   help="python-can interface (default: can.interface)")
+    p.add_argument("--socket", metavar="PATH", help="intent socket (default: runtime.socket_path)")
+    p.add_argument("--run-log", metavar="FILE", help="run log (default: runtime.run_log_path)")
+    p.add_argument("--no-gpio", action="store_true",
+                   help="run without the GPIO panel (no e-stop button: development only)")
+    p.set_defaults(func=cmd_motion)
+
+    p = sub.add_parser("plot", help="draw the angles of a run log (paper-style figure)")
+    p.add_argument("run_logs", nargs="+", metavar="RUN.log",
+                   help="run log file(s), oldest first (rotated .N files included)")
+    p.add_argument("--out", metavar="PNG", help="output image (default: RUN.png)")
+    p.add_argument("--title", help="figure title")
+    p.set_defaults(func=cmd_plot)
