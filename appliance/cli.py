@@ -23,6 +23,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "appliance.runtime.cli",
     "appliance.can.cli",
     "appliance.config_check",
+    "appliance.speech.cli",
 )
 
 

@@ -1,0 +1,143 @@
+"""Audio sources with one streaming shape: an iterator of 10 ms frames of 16 kHz mono int16.
+
+Every later stage (denoiser, endpointer, recogniser) is written against this single format, so
+a file, a pipe and a headset are interchangeable and the tests use the same path as the device.
+Files in other formats are converted here (soxr), never downstream.
+"""
+
+from __future__ import annotations
+
+import sys
+import wave
+from collections.abc import Iterator
+from pathlib import Path
+from typing import BinaryIO, Protocol
+
+import numpy as np
+
+SAMPLE_RATE_HZ = 16000
+FRAME_SAMPLES = 160  # 10 ms: RNNoise's frame length, and a fine grid for endpointing
+FRAME_DURATION_S = FRAME_SAMPLES / SAMPLE_RATE_HZ
+
+
+class AudioReadError(RuntimeError):
+    """A file or stream cannot be read as audio (one line for the user, no traceback)."""
+
+
+class AudioSource(Protocol):
+    """Anything that yields 16 kHz mono int16 frames of ``FRAME_SAMPLES`` samples."""
+
+    def frames(self) -> Iterator[np.ndarray]: ...
+
+
+def to_mono_16k(samples: np.ndarray, rate_hz: int) -> np.ndarray:
+    """Mix channels down and resample to 16 kHz int16 (samples: (n,) or (n, channels))."""
+    import soxr
+
+    x = samples.astype(np.float32)
+    if x.ndim == 2:
+        x = x.mean(axis=1)
+    if rate_hz != SAMPLE_RATE_HZ:
+        x = soxr.resample(x, rate_hz, SAMPLE_RATE_HZ, quality="HQ")
+    return np.clip(np.round(x), -32768, 32767).astype(np.int16)
+
+
+def read_wav(path: str | Path) -> np.ndarray:
+    """Read a PCM WAV file (8/16/24/32-bit, any rate, any channels) as 16 kHz mono int16."""
+    p = Path(path)
+    try:
+        with wave.open(str(p), "rb") as w:
+            channels = w.getnchannels()
+            width = w.getsampwidth()
+            rate = w.getframerate()
+            raw = w.readframes(w.getnframes())
+    except FileNotFoundError:
+        raise AudioReadError(f"{p}: file not found") from None
+    except IsADirectoryError:
+        raise AudioReadError(f"{p}: is a directory") from None
+    except (wave.Error, EOFError, OSError) as exc:
+        raise AudioReadError(f"{p}: not a readable PCM WAV file ({exc})") from None
+    if rate <= 0 or channels <= 0:
+        raise AudioReadError(f"{p}: invalid header (rate {rate}, channels {channels})")
+    if width == 1:
+        data = (np.frombuffer(raw, np.uint8).astype(np.int32) - 128) * 256
+    elif width == 2:
+        data = np.frombuffer(raw, "<i2").astype(np.int32)
+    elif width == 3:
+        b = np.frombuffer(raw[: len(raw) // 3 * 3], np.uint8).reshape(-1, 3).astype(np.int32)
+        data = ((b[:, 0] << 8) | (b[:, 1] << 16) | (b[:, 2] << 24)) >> 16
+    elif width == 4:
+        data = np.frombuffer(raw, "<i4").astype(np.int64) >> 16
+    else:
+        raise AudioReadError(f"{p}: unsupported sample width {width} bytes")
+    data = data[: len(data) // channels * channels].reshape(-1, channels)
+    return to_mono_16k(data, rate)
+
+
+def write_wav(path: str | Path, samples: np.ndarray, rate_hz: int = SAMPLE_RATE_HZ) -> None:
+    """Write mono int16 samples as a PCM WAV file."""
+    with wave.open(str(path), "wb") as w:
+        w.setnchannels(1)
+        w.setsampwidth(2)
+        w.setframerate(rate_hz)
+        w.writeframes(np.asarray(samples, dtype="<i2").tobytes())
+
+
+def split_frames(samples: np.ndarray) -> Iterator[np.ndarray]:
+    """Cut a signal into frames; the last partial frame is zero-padded (so no audio is lost)."""
+    n = len(samples)
+    for start in range(0, n, FRAME_SAMPLES):
+        frame = samples[start : start + FRAME_SAMPLES]
+        if len(frame) < FRAME_SAMPLES:
+            frame = np.pad(frame, (0, FRAME_SAMPLES - len(frame)))
+        yield frame
+
+
+class ArraySource:
+    """Frames from a signal already in memory (tests, evaluation, generated audio)."""
+
+    def __init__(self, samples: np.ndarray, name: str = "<array>") -> None:
+        self.samples = np.asarray(samples, dtype=np.int16)
+        self.name = name
+
+    @property
+    def duration_s(self) -> float:
+        return len(self.samples) / SAMPLE_RATE_HZ
+
+    def frames(self) -> Iterator[np.ndarray]:
+        return split_frames(self.samples)
+
+
+class WavFileSource(ArraySource):
+    """Frames from a WAV file, converted to 16 kHz mono at open time (errors surface early)."""
+
+    def __init__(self, path: str | Path) -> None:
+        super().__init__(read_wav(path), name=str(path))
+
+
+class RawStreamSource:
+    """Frames from headerless 16 kHz mono signed 16-bit little-endian PCM (e.g. stdin, arecord).
+
+    A pipe delivers arbitrary chunk sizes, so bytes are buffered until a whole frame exists.
+    """
+
+    def __init__(self, stream: BinaryIO | None = None, name: str = "<stdin>") -> None:
+        self.stream = stream if stream is not None else sys.stdin.buffer
+        self.name = name
+
+    def frames(self) -> Iterator[np.ndarray]:
+        frame_bytes = FRAME_SAMPLES * 2
+        pending = b""
+        read = getattr(self.stream, "read1", self.stream.read)
+        while True:
+            chunk = read(frame_bytes * 8)
+            if not chunk:
+                break
+            pending += chunk
+            usable = len(pending) // frame_bytes * frame_bytes
+            for start in range(0, usable, frame_bytes):
+                yield np.frombuffer(pending[start : start + frame_bytes], "<i2").astype(np.int16)
+            pending = pending[usable:]
+        if len(pending) >= 2:
+            tail = np.frombuffer(pending[: len(pending) // 2 * 2], "<i2").astype(np.int16)
+            yield np.pad(tail, (0, FRAME_SAMPLES - len(tail)))

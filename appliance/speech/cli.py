@@ -1,0 +1,165 @@
+"""Speech subcommands: ``listen``, ``transcribe``, ``eval-speech`` and ``models install``.
+
+Heavy imports (RNNoise, PocketSphinx, Vosk, the NLU) happen inside the handlers.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+from appliance.speech.recognizer import ENGINES
+
+
+def _add_common(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--engine", choices=ENGINES, default=None,
+                   help="recognition engine (default: [speech] engine)")
+    p.add_argument("--config", default=None, help="config file (default: the shipped one)")
+
+
+def register(subparsers: Any) -> None:
+    p = subparsers.add_parser("listen", help="live microphone: one JSON line per utterance")
+    _add_common(p)
+    p.add_argument("--device", default=None, help="input device name (default: config)")
+    p.add_argument("--stdin", action="store_true",
+                   help="read raw 16 kHz mono s16le PCM from stdin instead of the microphone")
+    p.set_defaults(func=cmd_listen)
+
+    p = subparsers.add_parser("transcribe", help="WAV files: one JSON line per utterance")
+    _add_common(p)
+    p.add_argument("files", nargs="+", metavar="FILE.wav")
+    p.add_argument("--no-denoise", action="store_true", help="recognise the raw audio")
+    p.set_defaults(func=cmd_transcribe)
+
+    p = subparsers.add_parser("eval-speech", help="WER/IER/false activations/latency/RTF")
+    _add_common(p)
+    p.add_argument("manifest", metavar="MANIFEST.csv")
+    p.add_argument("--no-denoise", action="store_true", help="recognise the raw audio")
+    p.add_argument("--json", action="store_true", help="print a JSON summary as the last line")
+    p.add_argument("--errors", action="store_true", help="list the files scored as errors")
+    p.set_defaults(func=cmd_eval_speech)
+
+    p = subparsers.add_parser("models", help="speech model management")
+    msub = p.add_subparsers(dest="models_command", metavar="ACTION", required=True)
+    pi = msub.add_parser("install", help="verify (SHA-256) and unpack a model archive")
+    pi.add_argument("source", metavar="PATH_OR_URL")
+    pi.add_argument("--sha256", required=True, metavar="HEX")
+    pi.add_argument("--models-dir", default=None, help="default: [speech] models_dir")
+    pi.add_argument("--config", default=None)
+    pi.set_defaults(func=cmd_models_install)
+
+
+def _pipeline(args: argparse.Namespace, denoise: bool | None = None) -> Any:
+    from appliance.cli import CommandError
+    from appliance.speech.pipeline import SpeechPipeline
+    from appliance.speech.recognizer import EngineUnavailable
+
+    try:
+        return SpeechPipeline.from_config(args.config, engine=args.engine, denoise=denoise)
+    except EngineUnavailable as exc:
+        raise CommandError(str(exc)) from None
+
+
+def cmd_listen(args: argparse.Namespace) -> int:
+    from appliance.cli import CommandError
+    from appliance.speech.capture import AudioReadError, RawStreamSource
+    from appliance.speech.events import JsonlPublisher
+    from appliance.speech.microphone import MicrophoneSource
+
+    pipeline = _pipeline(args)
+    source: Any
+    if args.stdin:
+        source = RawStreamSource()
+    else:
+        device = args.device if args.device is not None else pipeline.config.input_device
+        source = MicrophoneSource(device)
+    try:
+        pipeline.run(source, JsonlPublisher())
+    except AudioReadError as exc:
+        raise CommandError(str(exc)) from None
+    return 0
+
+
+def cmd_transcribe(args: argparse.Namespace) -> int:
+    from appliance.cli import CommandError
+    from appliance.speech.capture import AudioReadError, WavFileSource
+    from appliance.speech.events import JsonlPublisher
+
+    try:  # open every file first: a bad one fails before any output
+        sources = [WavFileSource(f) for f in args.files]
+    except AudioReadError as exc:
+        raise CommandError(str(exc)) from None
+    pipeline = _pipeline(args, denoise=False if args.no_denoise else None)
+    out = JsonlPublisher()
+    for source in sources:
+        pipeline.reset()
+        for event in pipeline.process(source.frames()):
+            record = event.to_dict()
+            record["file"] = source.name
+            out.stream.write(json.dumps(record, sort_keys=True) + "\n")
+        out.stream.flush()
+    return 0
+
+
+def cmd_eval_speech(args: argparse.Namespace) -> int:
+    from appliance.cli import CommandError
+    from appliance.speech.capture import AudioReadError
+    from appliance.speech.evaluation import (
+        ManifestError,
+        ProgressBar,
+        evaluate,
+        format_table,
+        read_manifest,
+    )
+    from appliance.speech.evaluation_runner import FileEvaluator
+
+    try:
+        rows = read_manifest(args.manifest)
+    except ManifestError as exc:
+        raise CommandError(str(exc)) from None
+    pipeline = _pipeline(args, denoise=False if args.no_denoise else None)
+    evaluator = FileEvaluator(pipeline)
+    bar = ProgressBar(len(rows))
+
+    def run(row: Any) -> Any:
+        try:
+            result = evaluator.run(row)
+        except AudioReadError as exc:
+            raise CommandError(str(exc)) from None
+        bar.step()
+        return result
+
+    total, per_condition, trials = evaluate(rows, run)
+    denoise = "denoised" if pipeline.config.denoise.enabled else "raw audio"
+    print(f"engine {pipeline.engine}, {denoise}, {len(rows)} files")
+    print(format_table(total, per_condition))
+    if args.errors:
+        for t in trials:
+            wrong = t.false_activation if t.row.intent is None else t.intent_error
+            if wrong:
+                print(f"  {t.row.wav}: expected {t.row.intent or 'none'}, fired {t.fired}, "
+                      f"heard {t.hypothesis!r}")
+    if args.json:
+        sys.stdout.flush()
+        print(json.dumps(total.metrics(), sort_keys=True))
+    return 0
+
+
+def cmd_models_install(args: argparse.Namespace) -> int:
+    from appliance.cli import CommandError
+    from appliance.speech.config import load_speech_config
+    from appliance.speech.models import ModelInstallError, install_model
+
+    models_dir = Path(args.models_dir) if args.models_dir else load_speech_config(
+        args.config).models_dir
+    try:
+        path = install_model(args.source, args.sha256, models_dir)
+    except ModelInstallError as exc:
+        raise CommandError(str(exc)) from None
+    except PermissionError as exc:
+        raise CommandError(f"cannot write to {models_dir}: {exc.strerror}") from None
+    print(f"installed {path}")
+    return 0

@@ -1,0 +1,156 @@
+"""The ``[speech]`` table of ``config/exovoice.toml``, validated into a frozen dataclass.
+
+Relative paths (intents file, models directory) are resolved against the config file's own
+folder, so a config on the SD card's boot partition can point at files next to it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from appliance.settings import ConfigError, Section, load_toml
+from appliance.speech.endpoint import EndpointConfig
+from appliance.speech.recognizer import ENGINES, PocketsphinxSettings
+
+SHIPPED_CONFIG_PATH = Path(__file__).resolve().parents[2] / "config" / "exovoice.toml"
+NLU_ENGINES = ("builtin", "snips")
+
+
+@dataclass(frozen=True)
+class DenoiseConfig:
+    #: Feed the recogniser the denoised audio (true) or the raw audio (false); the endpointer
+    #: uses RNNoise's speech probability either way.
+    enabled: bool = True
+    #: Restart RNNoise when the background level jumps (quiet room -> fan), see denoise docs.
+    reset_on_noise_change: bool = True
+    noise_change_db: float = 10.0
+
+
+@dataclass(frozen=True)
+class SpeechConfig:
+    engine: str = "pocketsphinx"
+    wake_word: str = "robot"
+    #: After an utterance that is only the wake word, the next one within this time is taken
+    #: as the command ("robot ... stop"). 0 disables.
+    wake_window_s: float = 3.0
+    #: Minimum recogniser confidence of the wake word and of every command word.
+    min_word_confidence: float = 0.5
+    intents_path: Path | None = None  # None: the shipped intents file
+    nlu_engine: str = "builtin"
+    nlu_threshold: float | None = None  # None: the NLU's own default
+    models_dir: Path = Path("/var/lib/exovoice/models")
+    vosk_model: str = "vosk-model-small-en-us-0.15"
+    input_device: str = ""  # substring of the PortAudio device name; "" = default input
+    denoise: DenoiseConfig = field(default_factory=DenoiseConfig)
+    endpoint: EndpointConfig = field(default_factory=EndpointConfig)
+    pocketsphinx: PocketsphinxSettings = field(default_factory=PocketsphinxSettings)
+
+    def replace(self, **changes: Any) -> SpeechConfig:
+        return dataclasses.replace(self, **changes)
+
+
+def _path(s: Section, name: str, default: Path | None, base: Path | None) -> Path | None:
+    raw = s.string(name, "" if default is None else str(default))
+    if not raw:
+        return None
+    p = Path(raw).expanduser()
+    return p if p.is_absolute() or base is None else base / p
+
+
+def parse_speech_config(table: Any, source: str | None = None) -> SpeechConfig:
+    """Validate a ``[speech]`` table (None or missing keys give the defaults)."""
+    s = Section(table, "speech", source)
+    d = SpeechConfig()
+    base = Path(source).resolve().parent if source else None
+    engine = s.string("engine", d.engine, choices=ENGINES)
+    wake = s.string("wake_word", d.wake_word).strip().lower()
+    if not wake or not all(w.isalpha() for w in wake.split()):
+        raise s.error("wake_word", "must be one or more plain words")
+    threshold = s.raw("nlu_threshold", None)
+    nlu_threshold = None if threshold is None else s.number(
+        "nlu_threshold", min_value=0.0, max_value=1.0)
+
+    dn = s.section("denoise")
+    dd = DenoiseConfig()
+    denoise = DenoiseConfig(
+        enabled=dn.boolean("enabled", dd.enabled),
+        reset_on_noise_change=dn.boolean("reset_on_noise_change", dd.reset_on_noise_change),
+        noise_change_db=dn.number("noise_change_db", dd.noise_change_db, min_value=3.0,
+                                  max_value=40.0),
+    )
+    dn.reject_unknown()
+
+    ep = s.section("endpoint")
+    de = EndpointConfig()
+    start_threshold = ep.number("start_threshold", de.start_threshold, min_value=0.05,
+                                max_value=0.99)
+    end_threshold = ep.number("end_threshold", de.end_threshold, min_value=0.01,
+                              max_value=0.99)
+    if end_threshold > start_threshold:
+        raise ep.error("end_threshold", "must not exceed start_threshold")
+    complete = ep.number("hangover_complete_s", de.hangover_complete_s, min_value=0.02,
+                         max_value=2.0)
+    incomplete = ep.number("hangover_incomplete_s", de.hangover_incomplete_s, min_value=0.05,
+                           max_value=3.0)
+    if incomplete < complete:
+        raise ep.error("hangover_incomplete_s", "must be >= hangover_complete_s")
+    endpoint = EndpointConfig(
+        start_threshold=start_threshold,
+        end_threshold=end_threshold,
+        start_frames=ep.integer("start_frames", de.start_frames, min_value=1, max_value=50),
+        preroll_s=ep.number("preroll_s", de.preroll_s, min_value=0.0, max_value=1.0),
+        hangover_complete_s=complete,
+        hangover_incomplete_s=incomplete,
+        max_utterance_s=ep.number("max_utterance_s", de.max_utterance_s, min_value=1.0,
+                                  max_value=15.0),
+        min_speech_s=ep.number("min_speech_s", de.min_speech_s, min_value=0.0, max_value=1.0),
+    )
+    ep.reject_unknown()
+
+    psec = s.section("pocketsphinx")
+    dp = PocketsphinxSettings()
+    ps = PocketsphinxSettings(
+        beam=psec.number("beam", dp.beam, min_value=1e-80, max_value=1e-5),
+        word_beam=psec.number("word_beam", dp.word_beam, min_value=1e-80, max_value=1e-3),
+        garbage_weight=psec.number("garbage_weight", dp.garbage_weight, min_value=0.0,
+                                   max_value=1.0),
+        filler_prob=psec.number("filler_prob", dp.filler_prob, min_value=1e-20, max_value=0.5),
+    )
+    psec.reject_unknown()
+
+    vosk_model = s.string("vosk_model", d.vosk_model)
+    if "/" in vosk_model.strip("/") and not Path(vosk_model).is_absolute():
+        raise s.error("vosk_model", "a folder name inside models_dir, or an absolute path")
+    cfg = SpeechConfig(
+        engine=engine,
+        wake_word=wake,
+        wake_window_s=s.number("wake_window_s", d.wake_window_s, min_value=0.0,
+                               max_value=10.0),
+        min_word_confidence=s.number("min_word_confidence", d.min_word_confidence,
+                                     min_value=0.0, max_value=1.0),
+        intents_path=_path(s, "intents_path", None, base),
+        nlu_engine=s.string("nlu_engine", d.nlu_engine, choices=NLU_ENGINES),
+        nlu_threshold=nlu_threshold,
+        models_dir=_path(s, "models_dir", d.models_dir, base) or d.models_dir,
+        vosk_model=vosk_model,
+        input_device=s.string("input_device", d.input_device),
+        denoise=denoise,
+        endpoint=endpoint,
+        pocketsphinx=ps,
+    )
+    s.reject_unknown()
+    return cfg
+
+
+def load_speech_config(path: str | Path | None = None) -> SpeechConfig:
+    """The ``[speech]`` table of a config file (None: the shipped ``config/exovoice.toml``)."""
+    p = Path(path) if path is not None else SHIPPED_CONFIG_PATH
+    if path is None and not p.is_file():
+        return SpeechConfig()
+    data = load_toml(p)
+    if not isinstance(data, dict):
+        raise ConfigError("speech", "config file is not a table", str(p))
+    return parse_speech_config(data.get("speech"), str(p))

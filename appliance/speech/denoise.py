@@ -1,0 +1,132 @@
+"""RNNoise denoising and speech probability, streamed 10 ms at a time.
+
+RNNoise works on 480-sample frames at 48 kHz. The pipeline runs at 16 kHz, so each 160-sample
+frame is resampled up with a *streaming* soxr resampler (state kept between calls, no clicks at
+frame edges), denoised, and resampled back. pyrnnoise's high-level class would re-open a PyAV
+resampler on every call; its low-level ctypes module is used instead.
+
+The output lags the input by the resamplers' group delay (a few ms); the caller sees that as
+frames arriving slightly later, which the latency measurement includes.
+"""
+
+from __future__ import annotations
+
+import ctypes
+from dataclasses import dataclass
+
+import numpy as np
+
+from appliance.speech.capture import FRAME_SAMPLES, SAMPLE_RATE_HZ
+
+RNNOISE_RATE_HZ = 48000
+RNNOISE_FRAME = 480
+
+
+@dataclass(frozen=True)
+class DenoisedFrame:
+    """One 10 ms frame at 16 kHz after denoising, with RNNoise's voice probability (0..1)."""
+
+    samples: np.ndarray  # int16, FRAME_SAMPLES
+    speech_prob: float
+
+
+class RnnoiseDenoiser:
+    """Streaming RNNoise on 16 kHz frames. ``process`` returns 0..n frames (resampler delay)."""
+
+    def __init__(self, quality: str = "LQ") -> None:
+        import soxr
+        from pyrnnoise import rnnoise
+
+        self._lib = rnnoise.lib
+        if rnnoise.FRAME_SIZE != RNNOISE_FRAME:
+            raise RuntimeError(f"unexpected RNNoise frame size {rnnoise.FRAME_SIZE}")
+        self._soxr = soxr
+        self._quality = quality
+        self._state: int | None = None
+        self._buf48 = np.empty(RNNOISE_FRAME, dtype=np.float32)
+        self._ptr = self._buf48.ctypes.data_as(ctypes.POINTER(ctypes.c_float))
+        self.resets = 0
+        self.reset()
+
+    def reset(self) -> None:
+        """Fresh RNNoise state and resamplers (forgets the learned noise and all history)."""
+        self._free()
+        self._state = self._lib.rnnoise_create(None)
+        self._up = self._soxr.ResampleStream(SAMPLE_RATE_HZ, RNNOISE_RATE_HZ, 1, dtype="float32",
+                                             quality=self._quality)
+        self._down = self._soxr.ResampleStream(RNNOISE_RATE_HZ, SAMPLE_RATE_HZ, 1,
+                                               dtype="float32", quality=self._quality)
+        self._pending48 = np.zeros(0, dtype=np.float32)
+        self._pending16 = np.zeros(0, dtype=np.float32)
+        self._last_prob = 0.0
+
+    def reset_network(self) -> None:
+        """Fresh RNNoise state only: resampler continuity (and so the audio) is kept."""
+        if self._state is not None:
+            self._lib.rnnoise_destroy(self._state)
+        self._state = self._lib.rnnoise_create(None)
+        self.resets += 1
+
+    def _free(self) -> None:
+        if self._state is not None:
+            self._lib.rnnoise_destroy(self._state)
+            self._state = None
+
+    def __del__(self) -> None:
+        try:
+            self._free()
+        except Exception:
+            pass
+
+    def process(self, frame: np.ndarray) -> list[DenoisedFrame]:
+        up = self._up.resample_chunk(frame.astype(np.float32))
+        self._pending48 = np.concatenate((self._pending48, up))
+        out48: list[np.ndarray] = []
+        probs: list[float] = []
+        while len(self._pending48) >= RNNOISE_FRAME:
+            self._buf48[:] = self._pending48[:RNNOISE_FRAME]
+            self._pending48 = self._pending48[RNNOISE_FRAME:]
+            # RNNoise takes float samples on the int16 scale and works in place.
+            probs.append(float(self._lib.rnnoise_process_frame(self._state, self._ptr, self._ptr)))
+            out48.append(self._buf48.copy())
+        if probs:
+            self._last_prob = probs[-1]
+            down = self._down.resample_chunk(np.concatenate(out48))
+            self._pending16 = np.concatenate((self._pending16, down))
+        result = []
+        while len(self._pending16) >= FRAME_SAMPLES:
+            samples = np.clip(np.round(self._pending16[:FRAME_SAMPLES]), -32768, 32767)
+            self._pending16 = self._pending16[FRAME_SAMPLES:]
+            # One 16 kHz frame spans one RNNoise frame; the newest probability is the closest.
+            prob = probs[min(len(result), len(probs) - 1)] if probs else self._last_prob
+            result.append(DenoisedFrame(samples.astype(np.int16), prob))
+        return result
+
+
+class PassthroughDenoiser:
+    """No denoising, but still RNNoise's speech probability for the endpointer.
+
+    Used for ``--no-denoise``: the recogniser hears the raw microphone, while utterance
+    detection stays the same, so the comparison isolates the effect of denoising on recognition.
+    """
+
+    def __init__(self) -> None:
+        self._inner = RnnoiseDenoiser()
+        self._raw: list[np.ndarray] = []
+        self.resets = 0
+
+    def reset(self) -> None:
+        self._inner.reset()
+        self._raw.clear()
+
+    def reset_network(self) -> None:
+        self._inner.reset_network()
+        self.resets = self._inner.resets
+
+    def process(self, frame: np.ndarray) -> list[DenoisedFrame]:
+        self._raw.append(frame)
+        out = []
+        for den in self._inner.process(frame):
+            raw = self._raw.pop(0)
+            out.append(DenoisedFrame(raw, den.speech_prob))
+        return out

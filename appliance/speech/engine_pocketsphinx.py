@@ -1,0 +1,76 @@
+"""PocketSphinx engine: the PyPI wheel's en-us acoustic model and dictionary with a JSGF
+grammar generated from the intents. Needs no download, so it is the default on a fresh machine.
+
+Beams are far narrower than PocketSphinx's large-vocabulary defaults: with a grammar of a few
+dozen words the wide defaults only cost CPU (RTF 0.8 measured), not accuracy.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import re
+
+import numpy as np
+
+from appliance.speech.grammar import CommandVocabulary, jsgf_grammar
+from appliance.speech.recognizer import PocketsphinxSettings, Transcript, Word
+
+log = logging.getLogger(__name__)
+FRAME_RATE_HZ = 100  # PocketSphinx feature frames per second
+_ALT_PRON = re.compile(r"\(\d+\)$")
+
+
+class PocketsphinxRecognizer:
+    engine = "pocketsphinx"
+
+    def __init__(self, vocab: CommandVocabulary, settings: PocketsphinxSettings) -> None:
+        import pocketsphinx
+
+        model = pocketsphinx.get_model_path()
+        config = pocketsphinx.Config(
+            hmm=os.path.join(model, "en-us", "en-us"),
+            dict=os.path.join(model, "en-us", "cmudict-en-us.dict"),
+            lm=None, loglevel="FATAL", beam=settings.beam, pbeam=settings.beam,
+            wbeam=settings.word_beam, fillprob=settings.filler_prob,
+        )
+        self._decoder = pocketsphinx.Decoder(config)
+        known = [w for w in vocab.words if self._decoder.lookup_word(w) is not None]
+        restricted = vocab.restrict(known)
+        dropped = set(vocab.phrases) - set(restricted.phrases)
+        if dropped:
+            log.warning("phrases not in the PocketSphinx dictionary, not recognisable: %s",
+                        ", ".join(sorted(dropped)))
+        self.vocab = restricted
+        self.grammar = jsgf_grammar(restricted, settings.garbage_weight)
+        self._decoder.add_jsgf_string("commands", self.grammar)
+        self._decoder.activate_search("commands")
+        self._in_utt = False
+
+    def start(self) -> None:
+        if self._in_utt:
+            self._decoder.end_utt()
+        self._decoder.start_utt()
+        self._in_utt = True
+
+    def feed(self, frame: np.ndarray) -> None:
+        self._decoder.process_raw(np.ascontiguousarray(frame, dtype="<i2").tobytes(), False,
+                                  False)
+
+    def partial(self) -> list[str]:
+        hyp = self._decoder.hyp()
+        return hyp.hypstr.split() if hyp is not None and hyp.hypstr else []
+
+    def finish(self) -> Transcript:
+        self._decoder.end_utt()
+        self._in_utt = False
+        if self._decoder.hyp() is None:
+            return Transcript(())
+        words = []
+        for seg in self._decoder.seg():
+            text = _ALT_PRON.sub("", seg.word)
+            if text.startswith(("<", "[", "+")):
+                continue  # silence and noise fillers
+            words.append(Word(text, float(min(max(seg.prob, 0.0), 1.0)),
+                              seg.start_frame / FRAME_RATE_HZ, seg.end_frame / FRAME_RATE_HZ))
+        return Transcript(tuple(words))

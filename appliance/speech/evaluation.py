@@ -1,0 +1,220 @@
+"""``exovoice eval-speech``: WER, IER (paper eq. 9), false activations, latency and RTF.
+
+Manifest: CSV with columns ``wav,transcript,intent`` and optionally ``condition`` and
+``speech_end_s`` (where speech ends in the file; written by the evaluation-set generator, else
+the endpointer's estimate is used). Paths are relative to the manifest. ``intent`` is one of
+the intent names or ``none`` (no command may fire).
+
+Scoring per file (each file is an independent trial; the pipeline is reset between files):
+- command file: correct iff exactly one intent fired and it is the expected one (a missed
+  command, a wrong one, or an extra one is an intent error);
+- ``none`` file: a false activation iff any intent fired;
+- WER over command files: reference transcript vs. all recognised words of the file;
+- latency: end of speech -> event of the fired intent, command files that fired.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import sys
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TextIO
+
+from appliance.speech.grammar import normalize_words
+
+INTENT_LABELS = ("maintain", "stand", "sit", "stop", "walk", "slow_down", "speed_up", "none")
+
+
+class ManifestError(ValueError):
+    """The manifest is unusable; the message names the line."""
+
+
+@dataclass(frozen=True)
+class ManifestRow:
+    wav: Path
+    transcript: str
+    intent: str | None  # None: no command may fire
+    condition: str = "all"
+    speech_end_s: float | None = None
+
+
+def read_manifest(path: str | Path) -> list[ManifestRow]:
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ManifestError(f"{p}: cannot read manifest ({exc})") from None
+    reader = csv.DictReader(text.splitlines())
+    need = {"wav", "transcript", "intent"}
+    if reader.fieldnames is None or not need <= set(reader.fieldnames):
+        raise ManifestError(f"{p}: line 1: header must have columns wav,transcript,intent")
+    rows = []
+    for line_no, rec in enumerate(reader, start=2):
+        intent = (rec.get("intent") or "").strip().lower()
+        if intent not in INTENT_LABELS:
+            raise ManifestError(f"{p}: line {line_no}: intent {intent!r} is not one of "
+                                f"{', '.join(INTENT_LABELS)}")
+        wav = (rec.get("wav") or "").strip()
+        if not wav:
+            raise ManifestError(f"{p}: line {line_no}: empty wav path")
+        end_raw = (rec.get("speech_end_s") or "").strip()
+        try:
+            end = float(end_raw) if end_raw else None
+        except ValueError:
+            raise ManifestError(f"{p}: line {line_no}: speech_end_s {end_raw!r} is not a number"
+                                ) from None
+        rows.append(ManifestRow(
+            wav=(p.parent / wav), transcript=(rec.get("transcript") or "").strip(),
+            intent=None if intent == "none" else intent,
+            condition=(rec.get("condition") or "").strip() or "all", speech_end_s=end,
+        ))
+    if not rows:
+        raise ManifestError(f"{p}: no rows")
+    return rows
+
+
+def edit_distance(ref: list[str], hyp: list[str]) -> int:
+    prev = list(range(len(hyp) + 1))
+    for i, r in enumerate(ref, 1):
+        cur = [i] + [0] * len(hyp)
+        for j, h in enumerate(hyp, 1):
+            cur[j] = min(prev[j] + 1, cur[j - 1] + 1, prev[j - 1] + (r != h))
+        prev = cur
+    return prev[-1]
+
+
+@dataclass
+class TrialResult:
+    row: ManifestRow
+    fired: list[str]
+    hypothesis: str
+    latency_ms: float | None
+    processing_s: float
+    audio_s: float
+
+    @property
+    def intent_error(self) -> bool:
+        return self.fired != [self.row.intent]
+
+    @property
+    def false_activation(self) -> bool:
+        return bool(self.fired)
+
+
+def percentile(values: list[float], q: float) -> float | None:
+    if not values:
+        return None
+    s = sorted(values)
+    k = (len(s) - 1) * q / 100.0
+    lo, hi = math.floor(k), math.ceil(k)
+    return s[lo] + (s[hi] - s[lo]) * (k - lo)
+
+
+@dataclass
+class Summary:
+    utterances: int = 0
+    commands: int = 0
+    intent_errors: int = 0
+    distractors: int = 0
+    false_activations: int = 0
+    word_errors: int = 0
+    ref_words: int = 0
+    latencies_ms: list[float] = field(default_factory=list)
+    processing_s: float = 0.0
+    audio_s: float = 0.0
+
+    def add(self, t: TrialResult) -> None:
+        self.utterances += 1
+        self.processing_s += t.processing_s
+        self.audio_s += t.audio_s
+        if t.row.intent is None:
+            self.distractors += 1
+            self.false_activations += int(t.false_activation)
+            return
+        self.commands += 1
+        self.intent_errors += int(t.intent_error)
+        ref = normalize_words(t.row.transcript)
+        self.word_errors += edit_distance(ref, normalize_words(t.hypothesis))
+        self.ref_words += len(ref)
+        if t.latency_ms is not None:
+            self.latencies_ms.append(t.latency_ms)
+
+    def metrics(self) -> dict[str, float | int | None]:
+        def ratio(a: int, b: int) -> float | None:
+            return round(a / b, 4) if b else None
+
+        p50 = percentile(self.latencies_ms, 50)
+        p95 = percentile(self.latencies_ms, 95)
+        return {
+            "utterances": self.utterances,
+            "wer": ratio(self.word_errors, self.ref_words),
+            "ier": ratio(self.intent_errors, self.commands),
+            "false_activation_rate": ratio(self.false_activations, self.distractors),
+            "latency_ms_p50": None if p50 is None else round(p50, 1),
+            "latency_ms_p95": None if p95 is None else round(p95, 1),
+            "rtf": round(self.processing_s / self.audio_s, 4) if self.audio_s else None,
+        }
+
+
+def evaluate(
+    rows: Iterable[ManifestRow], run_file: Callable[[ManifestRow], TrialResult],
+) -> tuple[Summary, dict[str, Summary], list[TrialResult]]:
+    total = Summary()
+    per_condition: dict[str, Summary] = {}
+    trials = []
+    for row in rows:
+        t = run_file(row)
+        trials.append(t)
+        total.add(t)
+        per_condition.setdefault(row.condition, Summary()).add(t)
+    return total, per_condition, trials
+
+
+def format_table(total: Summary, per_condition: dict[str, Summary]) -> str:
+    def pct(v: float | int | None) -> str:
+        return "   -  " if v is None else f"{100 * float(v):5.1f}%"
+
+    def ms(v: float | int | None) -> str:
+        return "    -" if v is None else f"{float(v):5.0f}"
+
+    head = (f"{'condition':24s} {'n':>4s} {'WER':>7s} {'IER':>7s} {'FA':>7s} "
+            f"{'p50ms':>6s} {'p95ms':>6s} {'RTF':>6s}")
+    lines = [head, "-" * len(head)]
+    items = [*sorted(per_condition.items()), ("ALL", total)]
+    for name, s in items:
+        m = s.metrics()
+        rtf = "   -" if m["rtf"] is None else f"{float(m['rtf']):6.3f}"
+        lines.append(f"{name[:24]:24s} {s.utterances:4d} {pct(m['wer']):>7s} "
+                     f"{pct(m['ier']):>7s} {pct(m['false_activation_rate']):>7s} "
+                     f"{ms(m['latency_ms_p50']):>6s} {ms(m['latency_ms_p95']):>6s} {rtf}")
+    return "\n".join(lines)
+
+
+class ProgressBar:
+    """A progress bar on stderr: redrawn in place on a terminal, a line per 10 % otherwise."""
+
+    def __init__(self, total: int, stream: TextIO | None = None, min_total: int = 20) -> None:
+        self.total = total
+        self.stream = stream if stream is not None else sys.stderr
+        self.enabled = total >= min_total
+        self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
+        self.done = 0
+        self._last_decile = -1
+
+    def step(self) -> None:
+        self.done += 1
+        if not self.enabled:
+            return
+        frac = self.done / self.total
+        if self.tty:
+            bar = "#" * int(30 * frac)
+            self.stream.write(f"\r[{bar:30s}] {self.done}/{self.total}")
+            if self.done == self.total:
+                self.stream.write("\n")
+        elif int(frac * 10) != self._last_decile:
+            self._last_decile = int(frac * 10)
+            self.stream.write(f"eval-speech: {self.done}/{self.total} files\n")
+        self.stream.flush()

@@ -1,0 +1,127 @@
+"""Recognition vocabularies generated from the intents file, so that there is one list of
+command phrases (``config/intents.yaml``) and the decoders can never drift from the NLU.
+
+The grammar gives out-of-vocabulary speech a way out, because a decoder that can only output
+commands turns "hello" into "slow": utterances are either ``[garbage] WAKE [filler]* COMMAND
+[filler]*`` or garbage alone. The garbage branch is a loop over short, common English words
+that cover a broad range of sounds; its weight is a prior that trades false rejections against
+false activations.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass
+
+FILLER_WORDS: tuple[str, ...] = ("please", "okay", "now")
+
+# Short, frequent words of varied phonetic shape. None of them is part of a command or filler.
+GARBAGE_WORDS: tuple[str, ...] = (
+    "the", "a", "and", "to", "of", "in", "it", "is", "you", "that", "so", "oh", "hi", "hey",
+    "hello", "yes", "no", "what", "how", "are", "we", "me", "my", "by", "here", "there", "one",
+    "day", "like", "want", "do", "get", "see", "well", "right", "this", "with", "have", "i",
+)
+
+_WORD_RE = re.compile(r"[a-z]+(?:'[a-z]+)?")
+
+
+def normalize_words(text: str) -> list[str]:
+    """Lower-case words without punctuation ("Robot, STOP!" -> ["robot", "stop"])."""
+    return _WORD_RE.findall(text.lower())
+
+
+@dataclass(frozen=True)
+class CommandVocabulary:
+    """Everything the decoders need: wake word, command phrases, fillers, garbage words."""
+
+    wake_word: str
+    phrases: tuple[str, ...]  # normalized command phrases, longest first
+    fillers: tuple[str, ...] = FILLER_WORDS
+    garbage: tuple[str, ...] = GARBAGE_WORDS
+
+    @classmethod
+    def from_intents(
+        cls, intents: Mapping[str, Iterable[str]], wake_word: str,
+        fillers: tuple[str, ...] = FILLER_WORDS, garbage: tuple[str, ...] = GARBAGE_WORDS,
+    ) -> CommandVocabulary:
+        wake = " ".join(normalize_words(wake_word))
+        if not wake:
+            raise ValueError("wake word is empty")
+        phrases: set[str] = set()
+        for examples in intents.values():
+            for example in examples:
+                words = [w for w in normalize_words(example) if w not in fillers]
+                # The wake word is the gate, not part of a command.
+                while words[: len(wake.split())] == wake.split():
+                    words = words[len(wake.split()) :]
+                if words:
+                    phrases.add(" ".join(words))
+        if not phrases:
+            raise ValueError("the intents file has no command phrases")
+        command_words = {w for p in phrases for w in p.split()} | set(wake.split())
+        garbage_clean = tuple(w for w in garbage if w not in command_words and w not in fillers)
+        ordered = tuple(sorted(phrases, key=lambda p: (-len(p.split()), p)))
+        return cls(wake, ordered, fillers, garbage_clean)
+
+    @property
+    def words(self) -> set[str]:
+        return ({w for p in self.phrases for w in p.split()} | set(self.wake_word.split())
+                | set(self.fillers) | set(self.garbage))
+
+    def restrict(self, known: Iterable[str]) -> CommandVocabulary:
+        """Drop phrases with words a decoder's dictionary lacks (they could never be heard)."""
+        ok = set(known)
+        missing = [w for w in self.wake_word.split() if w not in ok]
+        if missing:
+            raise ValueError(f"wake word {self.wake_word!r} has unknown words: {missing}")
+        phrases = tuple(p for p in self.phrases if all(w in ok for w in p.split()))
+        if not phrases:
+            raise ValueError("no command phrase is in the recogniser's dictionary")
+        return CommandVocabulary(
+            self.wake_word, phrases, tuple(w for w in self.fillers if w in ok),
+            tuple(w for w in self.garbage if w in ok),
+        )
+
+    def is_complete_command(self, words: list[str]) -> bool:
+        """True if ``words`` is WAKE [fillers] PHRASE [fillers], i.e. nothing more is needed."""
+        core = [w for w in words if w not in self.fillers]
+        wake = self.wake_word.split()
+        if wake[0] not in core:
+            return False
+        start = core.index(wake[0])
+        if core[start : start + len(wake)] != wake:
+            return False
+        return " ".join(core[start + len(wake) :]) in self.phrases
+
+
+def _jsgf_token(word: str) -> str:
+    return word
+
+
+def jsgf_grammar(vocab: CommandVocabulary, garbage_weight: float) -> str:
+    """A JSGF grammar for PocketSphinx: a command utterance, or garbage alone."""
+    commands = " | ".join(" ".join(_jsgf_token(w) for w in p.split()) for p in vocab.phrases)
+    fillers = " | ".join(vocab.fillers) if vocab.fillers else "<VOID>"
+    lines = [
+        "#JSGF V1.0;",
+        "grammar exovoice;",
+    ]
+    if vocab.garbage and garbage_weight > 0:
+        lines += [
+            f"public <utterance> = /1/ <command_utterance> | /{garbage_weight:.6g}/ <garbage>;",
+            f"<command_utterance> = [/{garbage_weight:.6g}/ <garbage>] {vocab.wake_word} "
+            "[<filler>+] <command> [<filler>+];",
+            "<garbage> = <garbage_word>+;",
+            f"<garbage_word> = {' | '.join(vocab.garbage)};",
+        ]
+    else:
+        lines.append(f"public <utterance> = {vocab.wake_word} [<filler>+] <command> [<filler>+];")
+    lines += [f"<filler> = {fillers};", f"<command> = {commands};"]
+    return "\n".join(lines) + "\n"
+
+
+def vosk_grammar(vocab: CommandVocabulary) -> list[str]:
+    """A Vosk grammar: phrases the decoder may chain, plus "[unk]" for everything else."""
+    items = [vocab.wake_word, *vocab.fillers, *vocab.phrases]
+    return [*dict.fromkeys(items), "[unk]"]

@@ -1,0 +1,230 @@
+"""The speech pipeline: audio frames in, one ``UtteranceEvent`` per utterance out.
+
+API (used by ``exovoice listen/transcribe/eval-speech`` and by the runtime's voice process)::
+
+    from appliance.speech.pipeline import SpeechPipeline
+    from appliance.speech.capture import WavFileSource
+    from appliance.speech.events import JsonlPublisher
+
+    pipeline = SpeechPipeline.from_config(config_path=None, engine=None, denoise=None)
+    pipeline.run(WavFileSource("robot_stop.wav"), JsonlPublisher())   # publish every event
+    for event in pipeline.process(frames):                           # or iterate yourself
+        ...  # event.intent is None or one of maintain, stand, sit, stop, walk, ...
+
+``frames`` is any iterable of 10 ms, 16 kHz mono int16 numpy frames (``appliance.speech
+.capture``). ``process`` is a generator: an event is yielded as soon as its utterance ends,
+so it works on an endless microphone stream. One pipeline object handles one stream at a time
+(call ``reset()`` between unrelated files). Construction trains the NLU and loads the acoustic
+model (about a second); processing is single-threaded.
+
+Stages: capture -> RNNoise (speech probability; optionally the denoised audio for the
+recogniser) -> endpointer (hysteresis, adaptive hangover, max length) -> streaming recogniser
+(constrained grammar with a garbage way out) -> wake word gate -> NLU (with threshold) -> event.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from appliance.speech.capture import FRAME_DURATION_S, AudioSource
+from appliance.speech.config import SpeechConfig, load_speech_config
+from appliance.speech.denoise import DenoisedFrame, PassthroughDenoiser, RnnoiseDenoiser
+from appliance.speech.endpoint import Endpointer, EndpointEvent
+from appliance.speech.events import Publisher, Timings, UtteranceEvent
+from appliance.speech.grammar import CommandVocabulary
+from appliance.speech.noise_change import NoiseChangeDetector
+from appliance.speech.recognizer import Recognizer, create_recognizer
+from appliance.speech.wake_word import WakeWordGate
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class PipelineStats:
+    frames_in: int
+    processing_s: float
+    utterances: int
+    denoiser_resets: int
+
+    @property
+    def audio_s(self) -> float:
+        return self.frames_in * FRAME_DURATION_S
+
+    @property
+    def rtf(self) -> float:
+        return self.processing_s / self.audio_s if self.frames_in else 0.0
+
+
+class SpeechPipeline:
+    def __init__(
+        self, config: SpeechConfig, recognizer: Recognizer, vocab: CommandVocabulary,
+        intent_parser: Any,
+    ) -> None:
+        self.config = config
+        self.recognizer = recognizer
+        self.vocab = vocab
+        self.intent_parser = intent_parser
+        self.gate = WakeWordGate(
+            config.wake_word, window_s=config.wake_window_s,
+            min_confidence=config.min_word_confidence, fillers=vocab.fillers,
+            garbage=vocab.garbage,
+        )
+        self.reset()
+
+    @classmethod
+    def from_config(
+        cls, config_path: str | Path | None = None, *, config: SpeechConfig | None = None,
+        engine: str | None = None, denoise: bool | None = None,
+    ) -> SpeechPipeline:
+        """Build from ``[speech]`` of a config file (None: the shipped one), with overrides."""
+        from appliance.speech.nlu import load_dataset, load_intent_parser
+        from appliance.speech.nlu.dataset import DatasetError
+
+        cfg = config if config is not None else load_speech_config(config_path)
+        if engine is not None:
+            cfg = cfg.replace(engine=engine)
+        if denoise is not None:
+            cfg = cfg.replace(denoise=type(cfg.denoise)(**{**cfg.denoise.__dict__,
+                                                           "enabled": denoise}))
+        from appliance.settings import ConfigError
+
+        try:
+            dataset = load_dataset(cfg.intents_path) if cfg.intents_path else None
+            parser = load_intent_parser(engine=cfg.nlu_engine, dataset_path=cfg.intents_path,
+                                        threshold=cfg.nlu_threshold)
+        except DatasetError as exc:
+            raise ConfigError("speech.intents_path", str(exc)) from None
+        if dataset is None:
+            from appliance.speech.nlu import default_dataset_path
+
+            dataset = load_dataset(default_dataset_path())
+        vocab = CommandVocabulary.from_intents(dataset.intents, cfg.wake_word)
+        recognizer = create_recognizer(
+            cfg.engine, vocab, models_dir=cfg.models_dir, vosk_model=cfg.vosk_model,
+            pocketsphinx=cfg.pocketsphinx,
+        )
+        vocab = getattr(recognizer, "vocab", vocab)
+        return cls(cfg, recognizer, vocab, parser)
+
+    @property
+    def engine(self) -> str:
+        return self.recognizer.engine
+
+    def reset(self) -> None:
+        """Forget all state (between unrelated files): denoiser, endpointer, wake window."""
+        self.denoiser: RnnoiseDenoiser | PassthroughDenoiser = (
+            RnnoiseDenoiser() if self.config.denoise.enabled else PassthroughDenoiser())
+        self.noise_change = NoiseChangeDetector(self.config.denoise.noise_change_db)
+        self.endpointer = Endpointer(self.config.endpoint, self._is_complete)
+        self.gate.reset()
+        self._frames_in = 0
+        self._processing_s = 0.0
+        self._utterances = 0
+        self._resets = 0
+        self._utt_start_frame = 0
+
+    def stats(self) -> PipelineStats:
+        return PipelineStats(self._frames_in, self._processing_s, self._utterances,
+                             self._resets)
+
+    def _is_complete(self) -> bool:
+        return self.vocab.is_complete_command(self.recognizer.partial())
+
+    def run(self, source: AudioSource, publisher: Publisher) -> int:
+        """Publish an event per utterance until the source ends; returns the event count."""
+        n = 0
+        for event in self.process(source.frames()):
+            publisher.publish(event)
+            n += 1
+        return n
+
+    def process(self, frames: Iterable[np.ndarray]) -> Iterator[UtteranceEvent]:
+        for frame in frames:
+            t0 = time.perf_counter()
+            self._frames_in += 1
+            events = []
+            for den in self.denoiser.process(np.asarray(frame, dtype=np.int16)):
+                events += self._after_denoise(den)
+            self._processing_s += time.perf_counter() - t0
+            yield from events
+        t0 = time.perf_counter()
+        events = [self._finish_utterance(out.speech_end_frame, out.reason, t0)
+                  for out in self.endpointer.flush() if out.event is EndpointEvent.END]
+        self._processing_s += time.perf_counter() - t0
+        yield from events
+
+    def _after_denoise(self, den: DenoisedFrame) -> list[UtteranceEvent]:
+        if (self.config.denoise.reset_on_noise_change and not self.endpointer.in_utterance
+                and self.noise_change.update(den.samples, den.speech_prob)):
+            # A new acoustic environment: start RNNoise from scratch rather than wait for it
+            # to unlearn the old one (the paper's missed wake words after a room change).
+            self.denoiser.reset_network()
+            self._resets += 1
+        events = []
+        for out in self.endpointer.push(den.samples, den.speech_prob):
+            if out.event is EndpointEvent.START:
+                self._utt_start_frame = self.endpointer.frame_index - len(out.frames) + 1
+                self.recognizer.start()
+                for f in out.frames:
+                    self.recognizer.feed(f)
+            elif out.event is EndpointEvent.AUDIO:
+                for f in out.frames:
+                    self.recognizer.feed(f)
+            elif out.event is EndpointEvent.END:
+                events.append(self._finish_utterance(out.speech_end_frame, out.reason,
+                                                     time.perf_counter()))
+            elif out.event is EndpointEvent.DISCARD:
+                self.recognizer.finish()
+        return events
+
+    def _finish_utterance(self, speech_end_frame: int, reason: str, t0: float
+                          ) -> UtteranceEvent:
+        transcript = self.recognizer.finish()
+        decided_at_s = self._frames_in * FRAME_DURATION_S
+        audio_end_s = (speech_end_frame + 1) * FRAME_DURATION_S
+        decision = self.gate.decide(transcript, decided_at_s)
+        intent = None
+        nlu_prob = 0.0
+        nlu_engine = ""
+        why = decision.reason
+        word_conf = min((w.confidence for w in decision.command_words), default=0.0)
+        if decision.passed:
+            result = self.intent_parser.parse(decision.command_text)
+            nlu_engine = result.engine
+            nlu_prob = float(result.probability)
+            intent = result.intent
+            if intent is None:
+                why = "nlu_none"
+        if reason == "max_length" and intent is not None:
+            # An utterance cut at the length limit may be missing its end ("robot stop ...
+            # walking"): refuse rather than act on a fragment.
+            intent, why = None, "max_length"
+        confidence = min(word_conf, nlu_prob) if intent is not None else 0.0
+        finalize_ms = (time.perf_counter() - t0) * 1000.0
+        self._utterances += 1
+        return UtteranceEvent(
+            text=transcript.text,
+            intent=intent,
+            confidence=round(confidence, 4),
+            engine=self.recognizer.engine,
+            timings=Timings(
+                audio_start_s=round(self._utt_start_frame * FRAME_DURATION_S, 3),
+                audio_end_s=round(audio_end_s, 3),
+                decided_at_s=round(decided_at_s, 3),
+                finalize_ms=round(finalize_ms, 2),
+                latency_ms=round((decided_at_s - audio_end_s) * 1000.0 + finalize_ms, 1),
+            ),
+            command_text=decision.command_text,
+            wake_word=decision.woke,
+            reason=why,
+            nlu_engine=nlu_engine,
+            word_confidences={f"{i}:{w.text}": round(w.confidence, 3)
+                              for i, w in enumerate(transcript.words)},
+        )

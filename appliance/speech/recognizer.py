@@ -1,0 +1,74 @@
+"""The recognition engine interface, and the registry of engines.
+
+An engine is streaming: ``start`` an utterance, ``feed`` 10 ms frames as the endpointer
+releases them (so decoding overlaps speech and only a short finalisation remains after the end
+of speech), ask for a ``partial`` hypothesis (the endpointer's adaptive hangover), ``finish``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Protocol
+
+import numpy as np
+
+from appliance.speech.grammar import CommandVocabulary
+
+ENGINES: tuple[str, ...] = ("pocketsphinx", "vosk")
+
+
+@dataclass(frozen=True)
+class Word:
+    text: str
+    confidence: float  # 0..1 (posterior or engine confidence)
+    start_s: float = 0.0  # relative to the utterance start
+    end_s: float = 0.0
+
+
+@dataclass(frozen=True)
+class Transcript:
+    words: tuple[Word, ...] = field(default_factory=tuple)
+
+    @property
+    def text(self) -> str:
+        return " ".join(w.text for w in self.words)
+
+
+class Recognizer(Protocol):
+    engine: str
+
+    def start(self) -> None: ...
+
+    def feed(self, frame: np.ndarray) -> None: ...
+
+    def partial(self) -> list[str]: ...
+
+    def finish(self) -> Transcript: ...
+
+
+class EngineUnavailable(RuntimeError):
+    """The engine cannot be used here (e.g. the Vosk model is not installed): one line."""
+
+
+@dataclass(frozen=True)
+class PocketsphinxSettings:
+    beam: float = 1e-40
+    word_beam: float = 1e-30
+    garbage_weight: float = 1e-2
+    filler_prob: float = 1e-8
+
+
+def create_recognizer(
+    engine: str, vocab: CommandVocabulary, *, models_dir: Path | None = None,
+    vosk_model: str = "", pocketsphinx: PocketsphinxSettings | None = None,
+) -> Recognizer:
+    if engine == "pocketsphinx":
+        from appliance.speech.engine_pocketsphinx import PocketsphinxRecognizer
+
+        return PocketsphinxRecognizer(vocab, pocketsphinx or PocketsphinxSettings())
+    if engine == "vosk":
+        from appliance.speech.engine_vosk import VoskRecognizer, resolve_vosk_model
+
+        return VoskRecognizer(vocab, resolve_vosk_model(models_dir, vosk_model))
+    raise EngineUnavailable(f"unknown speech engine {engine!r} (choose {', '.join(ENGINES)})")
