@@ -65,6 +65,7 @@ def register(sub: Any) -> None:
     _add_socket_options(p)
     p.set_defaults(func=cmd_reset)
     register_runtime(sub)
+    register_voice(sub)
 
 
 def cmd_motion(args: argparse.Namespace) -> int:
@@ -137,3 +138,45 @@ def register_runtime(sub: Any) -> None:
     p.add_argument("--out", metavar="PNG", help="output image (default: RUN.png)")
     p.add_argument("--title", help="figure title")
     p.set_defaults(func=cmd_plot)
+
+
+def cmd_voice(args: argparse.Namespace) -> int:
+    from appliance.cli import CommandError
+    from appliance.runtime.config import load_runtime_config
+    from appliance.runtime.voice_process import VoiceProcess
+    from appliance.speech.pipeline import SpeechPipeline
+    from appliance.speech.recognizer import EngineUnavailable
+
+    rt = load_runtime_config(args.config)
+    socket_path = Path(args.socket) if args.socket else rt.socket_path
+    try:
+        pipeline = SpeechPipeline.from_config(args.config)
+    except EngineUnavailable as exc:
+        raise CommandError(str(exc)) from None
+    voice = VoiceProcess(pipeline, socket_path, rt.heartbeat_period_s).start()
+    try:
+        if args.wav:
+            for path in args.wav:
+                if not Path(path).is_file():
+                    raise CommandError(f"{path}: no such WAV file")
+            for heard in voice.hear_files([Path(p) for p in args.wav]):
+                result = f"sent {heard.intent}" if heard.sent else (
+                    f"no command ({heard.reason or 'not sent'})")
+                print(f"{heard.audio}: heard {heard.text!r} -> {result}")
+        else:
+            from appliance.speech.microphone import MicrophoneSource
+
+            voice.listen(MicrophoneSource(pipeline.config.input_device))
+    finally:
+        voice.close()
+    return 0
+
+
+def register_voice(sub: Any) -> None:
+    p = sub.add_parser("voice", help="run the voice process (speech -> intents on the socket)",
+                       description="Recognise commands (microphone, or WAV files) and send "
+                       "them with periodic heartbeats to the motion process.")
+    p.add_argument("--config", metavar="FILE", help="appliance config (default: shipped)")
+    p.add_argument("--socket", metavar="PATH", help="intent socket (default: runtime.socket_path)")
+    p.add_argument("--wav", nargs="+", metavar="FILE", help="WAV files instead of the microphone")
+    p.set_defaults(func=cmd_voice)
