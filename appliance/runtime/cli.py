@@ -66,6 +66,7 @@ def register(sub: Any) -> None:
     p.set_defaults(func=cmd_reset)
     register_runtime(sub)
     register_voice(sub)
+    register_demo(sub)
 
 
 def cmd_motion(args: argparse.Namespace) -> int:
@@ -180,3 +181,17 @@ def register_voice(sub: Any) -> None:
     p.add_argument("--socket", metavar="PATH", help="intent socket (default: runtime.socket_path)")
     p.add_argument("--wav", nargs="+", metavar="FILE", help="WAV files instead of the microphone")
     p.set_defaults(func=cmd_voice)
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    from appliance.runtime.demo import run_demo
+
+    return run_demo(Path(args.out))
+
+
+def register_demo(sub: Any) -> None:
+    p = sub.add_parser("demo", help="voice + motion + simulated Exo-H3, no hardware needed",
+                       description="Play the shipped command recordings through the speech "
+                       "pipeline, the intent socket and the motion loop into the simulator.")
+    p.add_argument("--out", default="out/demo", metavar="DIR", help="run log and plot here")
+    p.set_defaults(func=cmd_demo)
