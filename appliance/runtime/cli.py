@@ -156,7 +156,22 @@ def cmd_voice(args: argparse.Namespace) -> int:
         raise CommandError(str(exc)) from None
     voice = VoiceProcess(pipeline, socket_path, rt.heartbeat_period_s).start()
     try:
-        if args.wav:
+        if args.wav_stdin:
+            # One WAV path per input line, one JSON line per heard utterance, then an empty
+            # JSON object: the demo drives a separate voice process this way, command by
+            # command (a separate process, so recognition never shares the loop's GIL).
+            import json
+            import sys
+
+            for line in sys.stdin:
+                path = Path(line.strip())
+                utterances = voice.hear_file(path) if path.is_file() else []
+                for h in utterances:
+                    print(json.dumps({"audio": h.audio, "text": h.text, "intent": h.intent,
+                                      "confidence": h.confidence, "reason": h.reason,
+                                      "sent": h.sent}), flush=True)
+                print("{}", flush=True)
+        elif args.wav:
             for path in args.wav:
                 if not Path(path).is_file():
                     raise CommandError(f"{path}: no such WAV file")
@@ -180,6 +195,8 @@ def register_voice(sub: Any) -> None:
     p.add_argument("--config", metavar="FILE", help="appliance config (default: shipped)")
     p.add_argument("--socket", metavar="PATH", help="intent socket (default: runtime.socket_path)")
     p.add_argument("--wav", nargs="+", metavar="FILE", help="WAV files instead of the microphone")
+    p.add_argument("--wav-stdin", action="store_true",
+                   help="read WAV paths from stdin, one per line (the demo's driver)")
     p.set_defaults(func=cmd_voice)
 
 

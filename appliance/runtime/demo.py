@@ -10,7 +10,10 @@ it prints what happened and writes the run log and the paper-style plot.
 
 from __future__ import annotations
 
+import json
 import logging
+import subprocess
+import sys
 import tempfile
 import threading
 import time
@@ -52,8 +55,6 @@ def run_demo(out_dir: Path, wav_dir: Path = DEMO_WAV_DIR) -> int:
     from appliance.cli import CommandError
     from appliance.runtime.assembly import AppConfig, build_motion_runtime
     from appliance.runtime.run_log import plot_run_log
-    from appliance.runtime.voice_process import VoiceProcess
-    from appliance.speech.pipeline import SpeechPipeline
 
     wavs = demo_wavs(wav_dir)
     if not wavs:
@@ -72,7 +73,6 @@ def run_demo(out_dir: Path, wav_dir: Path = DEMO_WAV_DIR) -> int:
           f"CAN bus, intents on {socket_path}")
     print(f"  (feedback timeout {DEMO_FEEDBACK_TIMEOUT_S * 1e3:.0f} ms instead of "
           f"{0.03 * 1e3:.0f} ms: this host is not real-time)")
-    pipeline = SpeechPipeline.from_config(None)
 
     channel = f"exovoice-demo-{time.monotonic_ns()}"
     sim_bus = can.Bus(interface="virtual", channel=channel)
@@ -88,7 +88,7 @@ def run_demo(out_dir: Path, wav_dir: Path = DEMO_WAV_DIR) -> int:
     runtime = build_motion_runtime(config, interface="virtual", channel=channel,
                                    socket_path=socket_path, run_log_path=run_log,
                                    use_gpio=True)
-    voice: VoiceProcess | None = None
+    voice: subprocess.Popen[str] | None = None
     rows: list[tuple[str, str, str, str]] = []
     try:
         runtime.start_thread()
@@ -96,19 +96,30 @@ def run_demo(out_dir: Path, wav_dir: Path = DEMO_WAV_DIR) -> int:
             raise CommandError("the motion process did not start (see the log)")
         process = runtime.process
         print(f"  start: measured posture -> {process.controller.state}")  # type: ignore[union-attr]
-        voice = VoiceProcess(pipeline, socket_path, config.runtime.heartbeat_period_s).start()
-        time.sleep(0.3)
+        # The voice process is a real separate process (its own interpreter, so recognition
+        # never holds the loop's GIL), fed one recording at a time.
+        voice = subprocess.Popen(
+            [sys.executable, "-m", "appliance.cli", "voice", "--socket", str(socket_path),
+             "--wav-stdin"], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+        assert voice.stdin is not None and voice.stdout is not None
         for wav in wavs:
             n_before = len(process.intents)
-            heard = voice.hear_file(wav)
-            text = " | ".join(h.text for h in heard) or "(nothing)"
-            intents = [h.intent for h in heard if h.intent]
+            voice.stdin.write(f"{wav}\n")
+            voice.stdin.flush()
+            heard = []
+            for line in voice.stdout:
+                item = json.loads(line)
+                if not item:
+                    break
+                heard.append(item)
+            text = " | ".join(h["text"] for h in heard) or "(nothing)"
+            intents = [h["intent"] for h in heard if h["intent"] and h["sent"]]
             deadline = time.monotonic() + 2.0
             while len(process.intents) < n_before + len(intents) and time.monotonic() < deadline:
                 time.sleep(0.01)
             results = process.intents[n_before:]
             if not intents:
-                outcome = "no command: " + ", ".join(h.reason for h in heard)
+                outcome = "no command: " + (", ".join(h["reason"] for h in heard) or "silence")
             else:
                 outcome = "; ".join(
                     f"{r.intent}: " + ("accepted" if r.accepted else f"refused ({r.reason})")
@@ -121,7 +132,12 @@ def run_demo(out_dir: Path, wav_dir: Path = DEMO_WAV_DIR) -> int:
         time.sleep(0.5)
     finally:
         if voice is not None:
-            voice.close()
+            if voice.stdin is not None:
+                voice.stdin.close()
+            try:
+                voice.wait(timeout=10.0)
+            except subprocess.TimeoutExpired:
+                voice.kill()
         runtime.close()
         sim_stop.set()
         sim_thread.join(timeout=2.0)
