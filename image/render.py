@@ -2,8 +2,8 @@
 
 Run by image/build.sh with the checkout's own venv (``python image/render.py CONFIG OUTDIR``);
 writes ``config-txt.extra`` (the lines raspi-firmware appends to the boot partition's
-config.txt: SPI on, the MCP2515 overlay with this HAT's crystal and interrupt pin, serial
-console) and ``70-exovoice-headset-local.rules`` (extra headsets). Kept apart from the shell
+config.txt: the MCP2515 overlay with this HAT's crystal and interrupt pin) and
+``70-exovoice-headset-local.rules`` (extra headsets). Kept apart from the shell
 build so both can be tested on a machine that cannot build an image.
 """
 
@@ -20,15 +20,15 @@ OVERLAY_NAME = "exovoice-mcp2515"
 
 
 def render_config_txt(hat: CanHat) -> str:
-    """Lines for config.txt (Debian's raspi-firmware reads them from raspi-firmware-custom)."""
+    """Lines for config.txt (Debian's raspi-firmware appends /etc/default/raspi-firmware-custom,
+    where the build puts them)."""
     return (
         "# exovoice: MCP2515 CAN HAT on SPI0 CE0 (overlay source: image/overlay/"
         f"{OVERLAY_NAME}.dts)\n"
-        "dtparam=spi=on\n"
+        "# The overlay enables SPI0 itself: dtparam=spi=on has no effect on Debian's upstream\n"
+        "# device trees. (The serial console on pins 8/10 is raspi-firmware's enable_uart=1.)\n"
         f"dtoverlay={OVERLAY_NAME},oscillator={hat.oscillator_hz},"
         f"interrupt={hat.interrupt_gpio},spimaxfrequency={hat.spi_max_frequency_hz}\n"
-        "# Serial console on the GPIO header (pins 8/10) for service work; no screen needed.\n"
-        "enable_uart=1\n"
     )
 
 

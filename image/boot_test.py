@@ -1,0 +1,290 @@
+"""``make image-test``: boot the built SD image under qemu-system-aarch64 and check that it
+comes up ready and safe with no exoskeleton, CAN HAT or headset attached.
+
+Two boots, both of the image's own kernel and initrd (read off its FAT partition) on QEMU's
+``virt`` machine with the whole card as a virtio disk (so fstab, the read-only root, the log
+partition and the config on the boot partition are the real ones):
+
+1. the image as built: systemd reaches multi-user, exovoice-config validated
+   /boot/firmware/exovoice.toml, the motion process is up with real-time scheduling on its own
+   core and waits (no crash loop) for can0, which is not there, and the voice process waits
+   for a microphone;
+2. the same image with a broken exovoice.toml on the boot partition: the config unit fails,
+   the fault unit runs, and neither process is ever started.
+
+The checks run inside the guest from a small probe script on a second disk, started by
+systemd's own ``systemd.run=`` kernel parameter, which prints to the serial console and
+powers off; nothing is added to the image. The artifact is never modified (the first boot
+uses QEMU's snapshot mode, the second a scratch copy). Prints each check and the measured
+boot times; exit status 1 if any check failed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import re
+import shutil
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+
+PROBE = r"""#!/bin/sh
+# Runs in the guest as kernel-command-line.service (systemd.run=).
+exec >/dev/console 2>&1
+echo EXOVOICE-PROBE-BEGIN
+i=0
+while [ "$(systemctl is-active multi-user.target)" != active ] && [ $i -lt 900 ]; do
+    sleep 1; i=$((i + 1))
+done
+echo "PROBE multi_user $(systemctl is-active multi-user.target)"
+mu=$(systemctl show -p ActiveEnterTimestampMonotonic --value multi-user.target)
+echo "PROBE multi_user_us $mu"
+echo "PROBE userspace_start_us $(systemctl show -p UserspaceTimestampMonotonic --value)"
+# Let the processes run for a while: a crash loop or a watchdog kill would show as restarts.
+sleep __SETTLE__
+for u in exovoice-config exovoice-motion exovoice-voice exovoice-config-fault systemd-networkd; do
+    echo "PROBE unit $u active=$(systemctl show -p ActiveState --value $u.service)" \
+         "sub=$(systemctl show -p SubState --value $u.service)" \
+         "result=$(systemctl show -p Result --value $u.service)" \
+         "restarts=$(systemctl show -p NRestarts --value $u.service)" \
+         "pid=$(systemctl show -p MainPID --value $u.service)"
+done
+pid=$(systemctl show -p MainPID --value exovoice-motion.service)
+if [ "$pid" != 0 ]; then
+    echo "PROBE motion_sched $(chrt -p "$pid" | head -2 | tr '\n' ' ')"
+    echo "PROBE motion_affinity $(taskset -cp "$pid" | sed 's/.*: //')"
+    echo "PROBE motion_user $(ps -o user= -p "$pid")"
+    grep -E '^Cap(Eff|Amb)' /proc/"$pid"/status | tr '\n' ' ' | sed 's/^/PROBE motion_caps /'; echo
+fi
+echo "PROBE root_mount $(findmnt -n -o OPTIONS /)"
+echo "PROBE boot_mount $(findmnt -n -o OPTIONS /boot/firmware)"
+echo "PROBE log_mount $(findmnt -n -o OPTIONS /var/log)"
+echo "PROBE rundir $(stat -c '%a %U %G' /run/exovoice 2>&1)"
+echo "PROBE failed $(systemctl --failed --no-legend --plain | awk '{print $1}' | tr '\n' ' ')"
+ip -br link | sed 's/^/PROBE link /'
+journalctl -b --no-pager -o short-monotonic -u exovoice-config -u exovoice-motion \
+    -u exovoice-voice -u exovoice-config-fault | sed 's/^/JOURNAL /'
+systemd-analyze 2>&1 | head -3 | sed 's/^/PROBE analyze /'
+echo EXOVOICE-PROBE-END
+"""
+
+
+@dataclass
+class Boot:
+    name: str
+    log: str
+    wall_s: float
+    probe: dict[str, list[str]] = field(default_factory=dict)
+    units: dict[str, dict[str, str]] = field(default_factory=dict)
+    journal: list[str] = field(default_factory=list)
+
+
+@dataclass
+class Results:
+    passed: list[str] = field(default_factory=list)
+    failed: list[str] = field(default_factory=list)
+
+    def check(self, ok: bool, what: str, detail: str = "") -> None:
+        line = what + (f"  [{detail}]" if detail else "")
+        (self.passed if ok else self.failed).append(line)
+        print(("PASS  " if ok else "FAIL  ") + line, flush=True)
+
+
+def run(cmd: list[str]) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(cmd, check=True, text=True, capture_output=True)
+
+
+def partitions(img: Path) -> list[dict[str, int]]:
+    table = json.loads(run(["sfdisk", "--json", str(img)]).stdout)["partitiontable"]
+    return [{"start": p["start"] * 512, "size": p["size"] * 512} for p in table["partitions"]]
+
+
+def fat(img: Path, part: dict[str, int]) -> str:
+    return f"{img}@@{part['start']}"
+
+
+def extract_kernel(img: Path, work: Path) -> tuple[Path, Path]:
+    boot = fat(img, partitions(img)[0])
+    names = run(["mdir", "-b", "-i", boot, "::/"]).stdout.split()
+    kernel = next(n for n in names if re.search(r"vmlinuz-[^/]*$", n))
+    initrd = next(n for n in names if re.search(r"initrd\.img-[^/]*$", n))
+    for name, dest in ((kernel, "vmlinuz"), (initrd, "initrd.img")):
+        run(["mcopy", "-o", "-n", "-i", boot, "::" + name.rsplit("/", 1)[-1], str(work / dest)])
+    return work / "vmlinuz", work / "initrd.img"
+
+
+def make_probe_disk(work: Path, settle_s: int) -> Path:
+    script = work / "probe.sh"
+    script.write_text(PROBE.replace("__SETTLE__", str(settle_s)))
+    disk = work / "probe.img"
+    disk.unlink(missing_ok=True)
+    run(["mkfs.vfat", "-n", "EXOPROBE", "-C", str(disk), "4096"])
+    run(["mcopy", "-i", str(disk), str(script), "::probe.sh"])
+    return disk
+
+
+def boot(name: str, img: Path, kernel: Path, initrd: Path, probe: Path, *, snapshot: bool,
+         timeout_s: float, work: Path) -> Boot:
+    cmdline = " ".join([
+        "console=ttyAMA0,115200", "root=LABEL=EXOROOT", "ro", "rootwait", "fsck.repair=yes",
+        "isolcpus=3", "systemd.show_status=auto",
+        'systemd.run="/bin/sh -c \'mkdir -p /run/probe; mount -o ro LABEL=EXOPROBE /run/probe;'
+        ' exec /bin/sh /run/probe/probe.sh\'"',
+        "systemd.run_success_action=poweroff", "systemd.run_failure_action=poweroff",
+    ])
+    accel = "kvm" if os.access("/dev/kvm", os.W_OK) and os.uname().machine == "aarch64" else "tcg"
+    cmd = [
+        "qemu-system-aarch64", "-M", "virt", "-accel", accel,
+        "-cpu", "cortex-a72" if accel == "tcg" else "host",
+        "-smp", "4", "-m", "1024", "-nographic", "-no-reboot", "-nic", "none",
+        "-kernel", str(kernel), "-initrd", str(initrd), "-append", cmdline,
+        "-drive", f"file={img},format=raw,if=virtio,snapshot={'on' if snapshot else 'off'}",
+        "-drive", f"file={probe},format=raw,if=virtio,readonly=on",
+    ]
+    serial = work / f"serial-{name}.log"
+    print(f"boot {name}: {' '.join(cmd[:12])} ... (serial console -> {serial})", flush=True)
+    start = time.monotonic()
+    with serial.open("w") as out:
+        try:
+            subprocess.run(cmd, stdin=subprocess.DEVNULL, stdout=out, stderr=subprocess.STDOUT,
+                           timeout=timeout_s, check=False)
+        except subprocess.TimeoutExpired:
+            print(f"boot {name}: no power-off within {timeout_s:.0f} s", flush=True)
+    wall = time.monotonic() - start
+    text = serial.read_text(errors="replace").replace("\r", "")
+    b = Boot(name, text, wall)
+    block = text.split("EXOVOICE-PROBE-BEGIN", 1)[-1].split("EXOVOICE-PROBE-END", 1)[0]
+    for line in block.splitlines():
+        if line.startswith("PROBE "):
+            key, _, rest = line[6:].partition(" ")
+            b.probe.setdefault(key, []).append(rest)
+        elif line.startswith("JOURNAL "):
+            b.journal.append(line[8:])
+    for rest in b.probe.get("unit", []):
+        unit, *pairs = rest.split()
+        b.units[unit] = dict(p.split("=", 1) for p in pairs if "=" in p)
+    return b
+
+
+def first(b: Boot, key: str) -> str:
+    return (b.probe.get(key) or [""])[0]
+
+
+def journal(b: Boot, unit: str) -> list[str]:
+    return [line for line in b.journal if f" {unit}[" in line or f" {unit}:" in line
+            or f"{unit}.service" in line]
+
+
+def check_good_boot(b: Boot, r: Results) -> None:
+    r.check("EXOVOICE-PROBE-END" in b.log, "probe ran to the end and the guest powered off")
+    r.check(first(b, "multi_user") == "active", "systemd reached multi-user.target")
+    cfg, motion, voice = (b.units.get(u, {}) for u in ("exovoice-config", "exovoice-motion",
+                                                       "exovoice-voice"))
+    r.check(cfg.get("active") == "active" and cfg.get("result") == "success",
+            "exovoice-config validated the boot partition's config", str(cfg))
+    r.check(any("/boot/firmware/exovoice.toml: valid" in x for x in b.journal),
+            "config read from /boot/firmware/exovoice.toml")
+    r.check(motion.get("active") == "active" and motion.get("sub") == "running",
+            "exovoice-motion is active (running)", str(motion))
+    r.check(motion.get("restarts") == "0", "exovoice-motion did not crash or hit its watchdog",
+            f"NRestarts={motion.get('restarts')}")
+    r.check(voice.get("active") == "active" and voice.get("sub") == "running",
+            "exovoice-voice is active (running)", str(voice))
+    r.check(voice.get("restarts") == "0", "exovoice-voice is not in a restart loop",
+            f"NRestarts={voice.get('restarts')}")
+    links = " ".join(b.probe.get("link", []))
+    r.check("can0" not in links, "no CAN interface present in the VM", links)
+    mj = " ".join(journal(b, "exovoice")).lower()
+    r.check("can0" in mj, "motion process reports that it waits for can0")
+    r.check(any(w in mj for w in ("microphone", "headset", "audio device", "input device")),
+            "voice process reports that it waits for a microphone")
+    sched = first(b, "motion_sched")
+    r.check("SCHED_FIFO" in sched, "motion process runs SCHED_FIFO", sched)
+    r.check(first(b, "motion_affinity") == "3", "motion process pinned to CPU 3",
+            first(b, "motion_affinity"))
+    r.check(first(b, "motion_user") == "exovoice", "motion process runs as user exovoice")
+    r.check(first(b, "root_mount").startswith("ro"), "root file system is read-only",
+            first(b, "root_mount"))
+    r.check(first(b, "boot_mount").startswith("ro"), "boot partition is read-only",
+            first(b, "boot_mount"))
+    r.check(first(b, "log_mount").startswith("rw"), "log partition is writable",
+            first(b, "log_mount"))
+    r.check(first(b, "rundir") == "770 exovoice exovoice",
+            "/run/exovoice is 0770 exovoice:exovoice", first(b, "rundir"))
+
+
+def check_bad_config_boot(b: Boot, r: Results) -> None:
+    r.check("EXOVOICE-PROBE-END" in b.log, "bad config: probe ran and the guest powered off")
+    r.check(first(b, "multi_user") == "active", "bad config: systemd still reaches multi-user")
+    cfg, fault = b.units.get("exovoice-config", {}), b.units.get("exovoice-config-fault", {})
+    r.check(cfg.get("active") == "failed", "bad config: exovoice-config failed", str(cfg))
+    r.check(fault.get("active") == "active", "bad config: fault signal unit is running",
+            str(fault))
+    for unit in ("exovoice-motion", "exovoice-voice"):
+        u = b.units.get(unit, {})
+        r.check(u.get("active") in ("inactive", "failed") and u.get("pid") == "0",
+                f"bad config: {unit} never started", str(u))
+    r.check(any("will not move" in x for x in b.journal),
+            "bad config: the journal says the appliance will not move")
+
+
+def main(argv: list[str]) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("image", type=Path, help="dist/exovoice-<version>-arm64.img.xz (or .img)")
+    ap.add_argument("--work", type=Path, default=REPO / "build/image-test")
+    ap.add_argument("--settle", type=int, default=45,
+                    help="seconds the services run before they are inspected")
+    ap.add_argument("--timeout", type=float, default=1200.0, help="per boot, seconds")
+    args = ap.parse_args(argv)
+    for tool in ("qemu-system-aarch64", "sfdisk", "mcopy", "mkfs.vfat", "xz"):
+        if shutil.which(tool) is None:
+            print(f"image-test: {tool} missing (apt-get install qemu-system-arm fdisk mtools "
+                  "dosfstools xz-utils)", file=sys.stderr)
+            return 2
+    work = args.work
+    shutil.rmtree(work, ignore_errors=True)
+    work.mkdir(parents=True)
+    img = work / "disk.img"
+    if args.image.suffix == ".xz":
+        with img.open("wb") as out:
+            subprocess.run(["xz", "-dc", str(args.image)], stdout=out, check=True)
+    else:
+        shutil.copyfile(args.image, img)
+    kernel, initrd = extract_kernel(img, work)
+    probe = make_probe_disk(work, args.settle)
+    r = Results()
+
+    good = boot("as-built", img, kernel, initrd, probe, snapshot=True, timeout_s=args.timeout,
+                work=work)
+    check_good_boot(good, r)
+
+    boot_part = fat(img, partitions(img)[0])
+    bad_cfg = work / "exovoice.toml"
+    run(["mcopy", "-o", "-n", "-i", boot_part, "::exovoice.toml", str(bad_cfg)])
+    bad_cfg.write_text(bad_cfg.read_text().replace("[motion]", "[motoin]", 1))
+    run(["mcopy", "-o", "-i", boot_part, str(bad_cfg), "::exovoice.toml"])
+    bad = boot("bad-config", img, kernel, initrd, probe, snapshot=True,
+               timeout_s=args.timeout, work=work)
+    check_bad_config_boot(bad, r)
+
+    mu = first(good, "multi_user_us")
+    multi_user_s = int(mu) / 1e6 if mu.isdigit() else float("nan")
+    analyze = " | ".join(good.probe.get("analyze", []))
+    report = (f"boot (QEMU virt, TCG, 4 vCPU cortex-a72, 1 GiB): multi-user.target reached "
+              f"{multi_user_s:.1f} s after kernel start; power-on to probe done "
+              f"{good.wall_s:.0f} s wall (incl. {args.settle} s settle); {analyze}")
+    print(report)
+    (work / "report.txt").write_text("\n".join(
+        [report, *(f"PASS {x}" for x in r.passed), *(f"FAIL {x}" for x in r.failed)]) + "\n")
+    print(f"image-test: {len(r.passed)} passed, {len(r.failed)} failed")
+    return 0 if not r.failed else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
