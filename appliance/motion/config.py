@@ -168,16 +168,18 @@ def _cpg(sec: Section) -> CpgConfig:
     d = CpgConfig()
     cfg = CpgConfig(
         coupling=sec.number("coupling", d.coupling, min_value=0.0, max_value=5.0),
+        # walking needs the legs in antiphase: pi, within a small band for tuning
         phase_offset_between_legs_rad=sec.number(
             "phase_offset_between_legs_rad", d.phase_offset_between_legs_rad,
-            min_value=-2 * math.pi, max_value=2 * math.pi),
+            min_value=math.pi - 0.35, max_value=math.pi + 0.35),
         omega0_rad_s=sec.positive("omega0_rad_s", d.omega0_rad_s),
         amplitude0=sec.positive("amplitude0", d.amplitude0),
         theta_right0_rad=sec.number("theta_right0_rad", d.theta_right0_rad,
                                     min_value=-10.0, max_value=10.0),
         theta_left0_rad=sec.number("theta_left0_rad", d.theta_left0_rad,
                                    min_value=-10.0, max_value=10.0),
-        c_theta_rad_s=sec.number("c_theta_rad_s", d.c_theta_rad_s, min_value=0.0, max_value=1.0),
+        c_theta_rad_s=sec.number("c_theta_rad_s", d.c_theta_rad_s, min_value=0.01,
+                                 max_value=1.0),
         c_r=sec.number("c_r", d.c_r, min_value=0.0, max_value=0.5),
         beta_omega=sec.number("beta_omega", d.beta_omega, min_value=1.0, max_value=100.0),
         beta_r=sec.number("beta_r", d.beta_r, min_value=1.0, max_value=100.0),
@@ -190,6 +192,12 @@ def _cpg(sec: Section) -> CpgConfig:
         amplitude_max=sec.positive("amplitude_max", d.amplitude_max, max_value=1.5),
     )
     sec.reject_unknown()
+    start_offset = cfg.theta_left0_rad - cfg.theta_right0_rad - cfg.phase_offset_between_legs_rad
+    if abs(math.atan2(math.sin(start_offset), math.cos(start_offset))) > 0.05:
+        # starting off the commanded offset starts the walk far from the attractor (at worst
+        # on the unstable equilibrium, legs in phase)
+        raise sec.error("theta_left0_rad", "theta_left0_rad - theta_right0_rad must equal "
+                        "phase_offset_between_legs_rad")
     if cfg.omega_min_rad_s > cfg.omega_max_rad_s:
         raise sec.error("omega_min_rad_s", "must not exceed omega_max_rad_s")
     if not cfg.omega_min_rad_s <= cfg.omega0_rad_s <= cfg.omega_max_rad_s:
@@ -275,7 +283,7 @@ def load_motion_config(path: str | Path | None = None, *, profile: str | None = 
         infer_tolerance_deg=m.number("infer_tolerance_deg", 8.0, min_value=1.0,
                                      max_value=20.0),
         max_tracking_error_deg=m.number("max_tracking_error_deg", 20.0, min_value=2.0,
-                                        max_value=45.0),
+                                        max_value=30.0),
         tracking_error_time_s=m.number("tracking_error_time_s", 0.5, min_value=0.05,
                                        max_value=5.0),
         cpg=_cpg(m.section("cpg")),

@@ -34,11 +34,17 @@ from appliance.motion.fsm import (
     build_machine,
     refusal_reason,
 )
-from appliance.motion.joints import N_JOINTS
+from appliance.motion.joints import N_JOINTS, TYPE_OF_JOINT
 from appliance.motion.limits import SafetyLimiter
 from appliance.motion.trajectories import SitStandTrajectory, WalkingPattern
 
 log = logging.getLogger(__name__)
+
+# A measurement outside the device's mechanical range (plus a margin for sensor offsets) or
+# faster than any joint can move is a broken sensor or a corrupted frame, not a posture.
+_MECHANICAL_RANGE_DEG = {"hip": (-30.0, 105.0), "knee": (-5.0, 105.0), "ankle": (-30.0, 30.0)}
+_PLAUSIBLE_MARGIN_DEG = 10.0
+_PLAUSIBLE_VELOCITY_DEG_S = 1000.0
 
 
 @dataclass(frozen=True)
@@ -68,6 +74,10 @@ class MotionController:
                  ) -> None:
         self.config = config
         self.dt_s = config.control_period_s
+        self._plausible_min_deg = np.array(
+            [_MECHANICAL_RANGE_DEG[t][0] - _PLAUSIBLE_MARGIN_DEG for t in TYPE_OF_JOINT])
+        self._plausible_max_deg = np.array(
+            [_MECHANICAL_RANGE_DEG[t][1] + _PLAUSIBLE_MARGIN_DEG for t in TYPE_OF_JOINT])
         self.cpg = Cpg(config.cpg)
         self.walking = WalkingPattern(config.profile)
         self.sit_stand = SitStandTrajectory(config.profile, config.sit_stand_duration_s)
@@ -76,7 +86,8 @@ class MotionController:
         if measured_angle_deg is None:
             measured_angle_deg = (self.sit_posture_deg if config.initial_state == "sit"
                                   else self.stand_posture_deg)
-        q0 = np.asarray(measured_angle_deg, dtype=float).reshape(N_JOINTS)
+        q0_checked = self._validated(measured_angle_deg, np.zeros(N_JOINTS))
+        q0 = q0_checked[0] if q0_checked else np.zeros(N_JOINTS)
         self.limiter = SafetyLimiter(config.limits, self.dt_s, q0)
         self._tick = 0
         self._entered_tick = 0
@@ -85,18 +96,25 @@ class MotionController:
         self._hold_deg = q0.copy()
         self._anchor_deg = q0.copy()
         self._lam = 0.0
+        self._lam_rate = 0.0  # d lambda / dt at the end of the last tick
         self._lam_start = 1.0
+        self._lam_rate_start = 0.0
+        self._walk_base_deg = q0.copy()  # the standing posture walking blends from
         self._last_cmd = self.limiter.previous_deg.copy()
         self._last_meas = q0.copy()
         self._tracking_bad_ticks = 0
         self.transitions_log: list[tuple[float, str, str]] = []
         self._fsm = FsmModel()
         self._current_state = ""
-        posture = self.infer_posture(q0) if np.all(np.isfinite(q0)) else None
+        posture = self.infer_posture(q0) if q0_checked else None
         self._machine = build_machine(self._fsm, posture or "held",
                                       after_state_change=self._on_state_change)
         self._current_state = self.state
-        if posture is None:
+        if not q0_checked:
+            self._latched = True
+            self.fault_reason = "start-up measurement invalid"
+            log.warning("motion: %s; holding until reset", self.fault_reason)
+        elif posture is None:
             self.fault_reason = "start-up posture is neither sitting nor standing"
             log.warning("motion: %s; holding", self.fault_reason)
 
@@ -158,17 +176,15 @@ class MotionController:
             return IntentResult(False, f"nothing to reset (state {self.state})")
         self._latched = False
         posture = self.infer_posture(self._last_meas)
-        self.limiter.rebase(self._last_meas)
-        self._hold_deg = self._last_meas.copy()
-        if posture == "sit":
-            self._fsm.reset_to_sit()  # type: ignore[attr-defined]
-        elif posture == "stand":
-            self._fsm.reset_to_stand()  # type: ignore[attr-defined]
-        else:
+        if posture is None:
             self.fault_reason = "posture unknown"
             return IntentResult(True, "posture neither sitting nor standing: holding; "
                                 "say 'stand up' or 'sit down'")
         self.fault_reason = ""
+        if posture == "sit":
+            self._fsm.reset_to_sit()  # type: ignore[attr-defined]
+        else:
+            self._fsm.reset_to_stand()  # type: ignore[attr-defined]
         return IntentResult(True, f"posture {posture}")
 
     def controlled_stop(self, reason: str) -> IntentResult:
@@ -184,31 +200,55 @@ class MotionController:
         state = self.state
         if state == self._current_state:
             return  # internal transition (speed change, maintain): nothing restarts
-        self._current_state = state
+        previous, self._current_state = self._current_state, state
         self._entered_tick = self._tick
-        self._anchor_deg = self._last_cmd.copy()
         self._tracking_bad_ticks = 0
+        if previous == "held":
+            # while held the H3 holds wherever the joints are: everything after it starts
+            # from the measured angles, never from a command kept from before the fault
+            self.limiter.rebase(self._last_meas)
+            self._last_cmd = self.limiter.previous_deg.copy()
+        self._anchor_deg = self._last_cmd.copy()
         if state == "initiation":
             self.cpg.reset()  # every walk starts at the default speed and Table 1's phases
+            self._walk_base_deg = self._anchor_deg.copy()
         elif state == "completion":
-            self._lam_start = self._lam
+            self._lam_start, self._lam_rate_start = self._lam, self._lam_rate
         elif state == "held":
             self._hold_deg = self._last_meas.copy()
         elif state in ("sit", "stand"):
             self._hold_deg = self._last_cmd.copy()
         self.transitions_log.append((self.t_s, state, self.fault_reason))
 
+    def _validated(self, angle: object, velocity: object
+                   ) -> tuple[np.ndarray, np.ndarray] | None:
+        """Measured angles/velocities as float arrays, or None if they are not plausible."""
+        try:
+            q = np.asarray(angle)
+            v = np.asarray(velocity)
+            if q.dtype.kind not in "iuf" or v.dtype.kind not in "iuf":
+                return None
+            q, v = q.astype(float), v.astype(float)
+        except (TypeError, ValueError):
+            return None
+        if q.shape != (N_JOINTS,) or v.shape != (N_JOINTS,):
+            return None
+        if not (np.isfinite(q).all() and np.isfinite(v).all()):
+            return None
+        if ((q < self._plausible_min_deg).any() or (q > self._plausible_max_deg).any()
+                or (np.abs(v) > _PLAUSIBLE_VELOCITY_DEG_S).any()):
+            return None
+        return q, v
+
     # -- the control tick -----------------------------------------------------------------
-    def step(self, measured_angle_deg: np.ndarray, measured_velocity_deg_s: np.ndarray
-             ) -> Tick:
+    def step(self, measured_angle_deg: object, measured_velocity_deg_s: object) -> Tick:
         """One control period: closed-loop checks, then the next limited setpoint."""
-        q_meas = np.asarray(measured_angle_deg, dtype=float)
-        v_meas = np.asarray(measured_velocity_deg_s, dtype=float)
-        if (q_meas.shape != (N_JOINTS,) or v_meas.shape != (N_JOINTS,)
-                or not math.isfinite(float(q_meas.sum() + v_meas.sum()))):
+        checked = self._validated(measured_angle_deg, measured_velocity_deg_s)
+        if checked is None:
             self.fault("measured angles or velocities invalid")
-            q_meas = self._last_meas
-            v_meas = np.zeros(N_JOINTS)
+            q_meas, v_meas = self._last_meas, np.zeros(N_JOINTS)
+        else:
+            q_meas, v_meas = checked
         self._last_meas = q_meas
         self._tick += 1
         self._supervise(q_meas, v_meas)
@@ -222,23 +262,41 @@ class MotionController:
         if state in WALKING_STATES:
             if state == "initiation":
                 lams = [smooth_ramp((tau + f * dt) / ramp_t) for f in (0.0, 0.5, 1.0)]
+                s_end = min((tau + dt) / ramp_t, 1.0)
+                self._lam_rate = 6.0 * s_end * (1.0 - s_end) / ramp_t
+                base = self._walk_base_deg
             elif state == "completion":
-                lams = [self._lam_start * (1.0 - smooth_ramp((tau + f * dt) / ramp_t))
-                        for f in (0.0, 0.5, 1.0)]
+                lams = [self._ramp_down(tau + f * dt) for f in (0.0, 0.5, 1.0)]
+                h = 1e-4
+                self._lam_rate = (self._ramp_down(tau + dt + h) - lams[2]) / h
+                fade = 1.0 - smooth_ramp((tau + dt) / ramp_t)
+                base = self.stand_posture_deg + fade * (self._walk_base_deg
+                                                        - self.stand_posture_deg)
             else:
                 lams = [1.0, 1.0, 1.0]
+                self._lam_rate = 0.0
+                base = self._walk_base_deg
             self.cpg.step(dt, *lams)
             self._lam = lams[2]
             q_walk = self.walking.angles_deg(np.array(self.cpg.theta), self.cpg.r)
-            base = self._anchor_deg if state == "initiation" else self.stand_posture_deg
             q_des = base + self._lam * (q_walk - base)
         elif state in ("standing_up", "sitting_down"):
             self._lam = 0.0
             q_des = self.sit_stand.command(tau + dt, state == "standing_up", self._anchor_deg)
         elif state == "held":
+            # the H3 holds its measured angles (Tick.hold); the command follows them so that
+            # whatever comes after the hold starts exactly where the joints are
             self._lam = 0.0
             hold = True
-            q_des = self._hold_deg
+            self._hold_deg = q_meas
+            self.limiter.rebase(q_meas)
+            q_des = q_meas
+            tick = Tick(self._tick * dt, state, 0.0, self.cpg.omega, self.cpg.r,
+                        np.array(self.cpg.theta), q_des.copy(), self.limiter.previous_deg.copy(),
+                        hold)
+            self._last_cmd = self.limiter.previous_deg.copy()
+            self._tracking_bad_ticks = 0
+            return tick
         else:  # sit, stand: hold the posture in position control
             self._lam = 0.0
             q_des = self._hold_deg
@@ -247,6 +305,17 @@ class MotionController:
         self._check_tracking(q_cmd, q_meas)
         return Tick(self._tick * dt, state, self._lam, self.cpg.omega, self.cpg.r,
                     np.array(self.cpg.theta), np.array(q_des, dtype=float), q_cmd, hold)
+
+    def _ramp_down(self, tau_s: float) -> float:
+        """Walk -> stop ramp: a cubic Hermite from the current lambda and its slope to 0 with
+        zero slope over T, so that "stop" during initiation (lambda still rising) keeps the
+        joint velocities continuous; from full walking it is exactly 1 - smooth_ramp."""
+        ramp_t = self.config.cpg.ramp_period_s
+        x = min(max(tau_s / ramp_t, 0.0), 1.0)
+        h00 = 2 * x**3 - 3 * x**2 + 1
+        h10 = x**3 - 2 * x**2 + x
+        lam = self._lam_start * h00 + ramp_t * self._lam_rate_start * h10
+        return min(max(lam, 0.0), 1.0)
 
     def _supervise(self, q_meas: np.ndarray, v_meas: np.ndarray) -> None:
         """Closed-loop completion of motions, and their timeouts."""

@@ -16,8 +16,8 @@ the offsets decays at rate N v = 0.6 /s (time constant ~1.7 s).
 Integration: classical fixed-step RK4 at the control period (10 ms), with the ramp lambda
 evaluated at the stage times. The stiffest part is the critically damped omega/r dynamics
 (poles at -beta/2 = -15.7 /s, h*|pole| = 0.16, well inside RK4's stability region); the global
-error against a 1 kHz reference is below 1e-7 rad (measured by tests/motion/test_cpg.py).
-
+error against RK4 at 10 kHz over 10 s (a speed change and a 0.7 rad kick) is 6e-13 rad in phase
+(tests/motion/test_cpg.py asserts < 1e-6).
 Speed updates, eqs. (2)-(3): Omega_n = Omega_{n-1} +/- c_theta and A_n = A_{n-1} +/- c_r, kept
 as equations but with safe constants and a safe range: a command that would leave
 [omega_min, omega_max] x [amplitude_min, amplitude_max] is refused with a reason.

@@ -25,17 +25,23 @@ class SafetyLimiter:
     def __init__(self, limits: JointLimits, dt_s: float, initial_deg: np.ndarray) -> None:
         self.limits = limits
         self.max_step_deg = np.minimum(limits.max_velocity_deg_s * dt_s, limits.max_step_deg)
-        self.previous_deg = np.clip(np.asarray(initial_deg, dtype=float),
-                                    limits.min_angle_deg, limits.max_angle_deg)
+        self.previous_deg = self._safe_reference(initial_deg)
         self.angle_clamps = np.zeros(N_JOINTS, dtype=np.int64)
         self.rate_clamps = np.zeros(N_JOINTS, dtype=np.int64)
         self.non_finite = 0
         self._logged: set[str] = set()
 
+    def _safe_reference(self, current_deg: np.ndarray) -> np.ndarray:
+        q = np.asarray(current_deg, dtype=float)
+        lo, hi = self.limits.min_angle_deg, self.limits.max_angle_deg
+        # a non-finite reference would make every later command NaN: use the middle of the
+        # range instead (the caller is holding in that case and never sends it)
+        q = np.where(np.isfinite(q), q, (lo + hi) / 2)
+        return np.minimum(np.maximum(q, lo), hi)
+
     def rebase(self, current_deg: np.ndarray) -> None:
-        """Take a new reference (e.g. the measured angles after the H3 held on its own)."""
-        self.previous_deg = np.clip(np.asarray(current_deg, dtype=float),
-                                    self.limits.min_angle_deg, self.limits.max_angle_deg)
+        """Take a new reference: the measured angles, while the H3 holds on its own."""
+        self.previous_deg = self._safe_reference(current_deg)
 
     def apply(self, q_des_deg: np.ndarray) -> np.ndarray:
         lim = self.limits
@@ -59,7 +65,7 @@ class SafetyLimiter:
                        + ",".join(j for j, b in zip(JOINTS, too_fast, strict=True) if b))
         out = self.previous_deg + limited
         self.previous_deg = out
-        return out
+        return out.copy()  # callers must not be able to move the limiter's reference
 
     @property
     def total_clamps(self) -> int:

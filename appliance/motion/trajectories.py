@@ -22,7 +22,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from appliance.motion.config import FourierSeries, MotionConfig, TrajectoryProfile
-from appliance.motion.cpg import smooth_ramp
 from appliance.motion.joints import JOINT_TYPES, N_JOINTS, TYPE_OF_JOINT
 
 
@@ -76,12 +75,15 @@ class SitStandJointPlan:
     value_stand: float  # q_s at standing (higher)
     sit_angle_deg: float  # H3 angle when seated (standing is 0)
 
-    def angle_deg(self, t_s: float) -> float:
-        """H3 angle ``t_s`` seconds into the sit-to-stand motion (clamped to [0, T])."""
+    def fraction_to_stand(self, t_s: float) -> float:
+        """0 when seated, 1 when standing, monotone in between (eq. 6 normalised)."""
         phase = self.phase_sit_rad + self.omega_s_rad_s * t_s
         q_s = float(series_value(self.series, phase))
-        fraction_to_stand = (q_s - self.value_sit) / (self.value_stand - self.value_sit)
-        return self.sit_angle_deg * (1.0 - fraction_to_stand)
+        return (q_s - self.value_sit) / (self.value_stand - self.value_sit)
+
+    def angle_deg(self, t_s: float) -> float:
+        """H3 angle ``t_s`` seconds into the sit-to-stand motion (eq. 7, rescaled)."""
+        return self.sit_angle_deg * (1.0 - self.fraction_to_stand(t_s))
 
 
 def plan_sit_stand(series: FourierSeries, duration_s: float,
@@ -111,10 +113,11 @@ def plan_sit_stand(series: FourierSeries, duration_s: float,
 class SitStandTrajectory:
     """Six-joint sit-to-stand / stand-to-sit over ``duration_s`` from a measured start.
 
-    The nominal motion starts at the profile's sitting (or standing) posture; the wearer may
-    be elsewhere (a restart, a posture recovered after a fault). The difference between the
-    actual start and the nominal start is faded out with the same C1 ramp, so the command
-    starts exactly where the joints are and still ends on the nominal target, at rest.
+    Each joint follows ``start + p(t) (target - start)``, where p is that joint's normalised
+    nominal progress (0 -> 1, monotone, at rest at both ends, from eqs. 6-7). From the nominal
+    sitting or standing posture this is exactly the nominal motion; from anywhere else (a
+    restart, recovery after a fault) the command starts where the joints are, never leaves
+    the interval between start and target, and still ends on the target at rest.
     """
 
     def __init__(self, profile: TrajectoryProfile, duration_s: float) -> None:
@@ -125,16 +128,24 @@ class SitStandTrajectory:
         self.sit_posture_deg = np.array([self.plans[t].sit_angle_deg for t in TYPE_OF_JOINT])
         self.stand_posture_deg = np.zeros(N_JOINTS)
 
-    def nominal(self, t_s: float, standing_up: bool) -> np.ndarray:
+    def progress(self, t_s: float, standing_up: bool) -> np.ndarray:
+        """Per joint, the fraction of the way from the start posture to the target."""
         t = min(max(t_s, 0.0), self.duration_s)
-        tt = t if standing_up else self.duration_s - t
-        per_type = {jt: self.plans[jt].angle_deg(tt) for jt in JOINT_TYPES}
-        return np.array([per_type[t_] for t_ in TYPE_OF_JOINT])
+        per_type = {}
+        for jt, plan in self.plans.items():
+            if standing_up:
+                per_type[jt] = plan.fraction_to_stand(t)
+            else:  # the time reverse: progress towards sitting
+                per_type[jt] = 1.0 - plan.fraction_to_stand(self.duration_s - t)
+        return np.clip(np.array([per_type[t_] for t_ in TYPE_OF_JOINT]), 0.0, 1.0)
+
+    def nominal(self, t_s: float, standing_up: bool) -> np.ndarray:
+        start = self.sit_posture_deg if standing_up else self.stand_posture_deg
+        return self.command(t_s, standing_up, start)
 
     def command(self, t_s: float, standing_up: bool, start_deg: np.ndarray) -> np.ndarray:
-        nominal_start = self.nominal(0.0, standing_up)
-        fade = 1.0 - smooth_ramp(t_s / self.duration_s)
-        return self.nominal(t_s, standing_up) + fade * (start_deg - nominal_start)
+        target = self.stand_posture_deg if standing_up else self.sit_posture_deg
+        return start_deg + self.progress(t_s, standing_up) * (target - start_deg)
 
 
 class WalkingPattern:
@@ -179,7 +190,8 @@ def check_profile(cfg: MotionConfig) -> str:
     except ValueError as exc:
         return f"sit/stand: {exc}"
     walk = WalkingPattern(cfg.profile)
-    vmax = lim.max_velocity_deg_s * 0.95
+    # the limiter enforces min(max_velocity, max_step / dt): check against the tighter one
+    vmax = np.minimum(lim.max_velocity_deg_s, lim.max_step_deg / cfg.control_period_s) * 0.95
     phase = np.linspace(0, 2 * math.pi, 721)
     for r in (c.amplitude_min, c.amplitude_max):
         for x in phase:
@@ -193,7 +205,7 @@ def check_profile(cfg: MotionConfig) -> str:
             if np.any(v > vmax):
                 i = int(np.argmax(v - vmax))
                 return (f"walking at the fastest allowed speed needs {v[i]:.0f} deg/s on "
-                        f"{TYPE_OF_JOINT[i]}, above 95 % of the velocity limit")
+                        f"{TYPE_OF_JOINT[i]}, above 95 % of the velocity/step limit")
     # blend from standing: worst case |dlambda/dt| * |q_w| + |dq_w/dt| (lambda' <= 1.5/T)
     for x in phase:
         th = np.full(N_JOINTS, x)

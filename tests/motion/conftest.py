@@ -20,10 +20,12 @@ class Rig:
         self.ctl = MotionController(cfg, start)
         self.plant = PlantModel(cfg.plant, self.ctl.limiter.previous_deg)
         self.ticks: list[Tick] = []
+        self.measured: list[np.ndarray] = []  # what the controller saw, per tick
 
     def run(self, seconds: float) -> list[Tick]:
         out = []
         for _ in range(round(seconds / self.ctl.dt_s)):
+            self.measured.append(self.plant.angle_deg.copy())
             tick = self.ctl.step(self.plant.angle_deg, self.plant.velocity_deg_s)
             self.plant.step(tick.q_cmd_deg, self.ctl.dt_s)
             out.append(tick)

@@ -44,11 +44,19 @@ def test_random_sessions_are_safe(cfg, script, start) -> None:
         else:
             result = rig.ctl.handle_intent(intent)
             assert result.accepted or result.reason
-        for tick in rig.run(max(gap_s, 0.01)):
+        first = len(rig.ticks)
+        for k, tick in enumerate(rig.run(max(gap_s, 0.01))):
+            measured = rig.measured[first + k]
             q = tick.q_cmd_deg
             assert np.all(np.isfinite(q)) and np.all(np.isfinite(tick.q_des_deg))
             assert np.all(q >= lim.min_angle_deg - 1e-9) and np.all(q <= lim.max_angle_deg + 1e-9)
-            assert np.all(np.abs(q - prev_cmd) <= max_step + 1e-9)
+            if not tick.hold:
+                # position commands move at most one step per tick; while holding, the H3
+                # holds its measured angles and the command follows them (so the first
+                # position command after a hold starts from the measured angles)
+                assert np.all(np.abs(q - prev_cmd) <= max_step + 1e-9)
+            else:
+                assert np.allclose(q, np.clip(measured, lim.min_angle_deg, lim.max_angle_deg))
             if tick.state in ("initiation", "walk", "completion"):
                 d = tick.theta[3] - tick.theta[0] - math.pi
                 assert abs(math.atan2(math.sin(d), math.cos(d))) < 1e-6
