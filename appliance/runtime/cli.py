@@ -70,7 +70,15 @@ def register(sub: Any) -> None:
 
 
 def cmd_motion(args: argparse.Namespace) -> int:
+    import os
     import signal
+    import threading
+
+    # Before numpy loads: one BLAS thread (the loop does 6-element arithmetic) and small
+    # thread stacks, so the locked memory of this process stays small.
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    threading.stack_size(512 * 1024)
 
     from appliance.can.h3_driver import StartupError
     from appliance.cli import CommandError

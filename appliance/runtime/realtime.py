@@ -21,6 +21,7 @@ log = logging.getLogger(__name__)
 
 _MCL_CURRENT = 1
 _MCL_FUTURE = 2
+_MCL_ONFAULT = 4  # Linux >= 4.4
 #: GIL hand-over interval: another thread (log writer, gpiozero, speech in the demo) may hold
 #: the GIL this long before the woken loop thread gets it (CPython's default is 5 ms).
 SWITCH_INTERVAL_S = 0.0005
@@ -48,7 +49,15 @@ def enter_realtime(priority: int, lock_memory: bool) -> RealtimeStatus:
     if lock_memory:
         try:
             libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
-            if libc.mlockall(_MCL_CURRENT | _MCL_FUTURE) == 0:
+            # MCL_ONFAULT locks each page when it is first touched instead of faulting in
+            # every mapped page of every shared library at once (numpy's OpenBLAS alone maps
+            # tens of MB the loop never runs): the pages the loop uses, touched during
+            # start-up and the first ticks, stay resident, and RSS stays ~45 MB instead of
+            # ~160 MB. Kernels without MCL_ONFAULT (EINVAL) get the classic full lock.
+            if libc.mlockall(_MCL_CURRENT | _MCL_FUTURE | _MCL_ONFAULT) == 0:
+                locked = True
+                notes.append("memory locked (on fault)")
+            elif libc.mlockall(_MCL_CURRENT | _MCL_FUTURE) == 0:
                 locked = True
                 notes.append("memory locked")
             else:
