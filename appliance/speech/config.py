@@ -37,7 +37,9 @@ class SpeechConfig:
     #: as the command ("robot ... stop"). 0 disables.
     wake_window_s: float = 3.0
     #: Minimum recogniser confidence of the wake word and of every command word.
-    min_word_confidence: float = 0.5
+    min_word_confidence: float = 0.1
+    #: Longest command phrase (words) the decoder's grammar contains; 0 = all of them.
+    grammar_max_words: int = 2
     intents_path: Path | None = None  # None: the shipped intents file
     nlu_engine: str = "builtin"
     nlu_threshold: float | None = None  # None: the NLU's own default
@@ -131,6 +133,8 @@ def parse_speech_config(table: Any, source: str | None = None) -> SpeechConfig:
                                max_value=10.0),
         min_word_confidence=s.number("min_word_confidence", d.min_word_confidence,
                                      min_value=0.0, max_value=1.0),
+        grammar_max_words=s.integer("grammar_max_words", d.grammar_max_words, min_value=0,
+                                    max_value=10),
         intents_path=_path(s, "intents_path", None, base),
         nlu_engine=s.string("nlu_engine", d.nlu_engine, choices=NLU_ENGINES),
         nlu_threshold=nlu_threshold,

@@ -17,10 +17,10 @@ from dataclasses import dataclass
 FILLER_WORDS: tuple[str, ...] = ("please", "okay", "now")
 
 # Short, frequent words of varied phonetic shape. None of them is part of a command or filler.
+# Kept short on purpose: every garbage word is another branch the decoder searches at every
+# frame (a 39-word loop measured RTF 3 on this machine; this one stays near the grammar's cost).
 GARBAGE_WORDS: tuple[str, ...] = (
-    "the", "a", "and", "to", "of", "in", "it", "is", "you", "that", "so", "oh", "hi", "hey",
-    "hello", "yes", "no", "what", "how", "are", "we", "me", "my", "by", "here", "there", "one",
-    "day", "like", "want", "do", "get", "see", "well", "right", "this", "with", "have", "i",
+    "the", "a", "oh", "hi", "hello", "what", "how", "are", "you", "me", "by", "is", "it",
 )
 
 _WORD_RE = re.compile(r"[a-z]+(?:'[a-z]+)?")
@@ -44,7 +44,10 @@ class CommandVocabulary:
     def from_intents(
         cls, intents: Mapping[str, Iterable[str]], wake_word: str,
         fillers: tuple[str, ...] = FILLER_WORDS, garbage: tuple[str, ...] = GARBAGE_WORDS,
+        max_words: int = 0,
     ) -> CommandVocabulary:
+        """``max_words`` > 0 keeps only phrases that short for the decoder (the NLU still
+        knows all of them): fewer, more distinct alternatives cost less and confuse less."""
         wake = " ".join(normalize_words(wake_word))
         if not wake:
             raise ValueError("wake word is empty")
@@ -55,7 +58,7 @@ class CommandVocabulary:
                 # The wake word is the gate, not part of a command.
                 while words[: len(wake.split())] == wake.split():
                     words = words[len(wake.split()) :]
-                if words:
+                if words and (max_words <= 0 or len(words) <= max_words):
                     phrases.add(" ".join(words))
         if not phrases:
             raise ValueError("the intents file has no command phrases")
@@ -110,10 +113,10 @@ def jsgf_grammar(vocab: CommandVocabulary, garbage_weight: float) -> str:
     if vocab.garbage and garbage_weight > 0:
         lines += [
             f"public <utterance> = /1/ <command_utterance> | /{garbage_weight:.6g}/ <garbage>;",
-            f"<command_utterance> = [/{garbage_weight:.6g}/ <garbage>] {vocab.wake_word} "
-            "[<filler>+] <command> [<filler>+];",
-            "<garbage> = <garbage_word>+;",
-            f"<garbage_word> = {' | '.join(vocab.garbage)};",
+            f"<command_utterance> = {vocab.wake_word} [<filler>+] <command> [<filler>+];",
+            # One word, no loop: a loop over garbage words costs RTF ~1 and inserts words
+            # everywhere; the decoder's [SPEECH]/[NOISE] fillers absorb the rest.
+            f"<garbage> = {' | '.join(vocab.garbage)};",
         ]
     else:
         lines.append(f"public <utterance> = {vocab.wake_word} [<filler>+] <command> [<filler>+];")

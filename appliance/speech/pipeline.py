@@ -105,7 +105,8 @@ class SpeechPipeline:
             from appliance.speech.nlu import default_dataset_path
 
             dataset = load_dataset(default_dataset_path())
-        vocab = CommandVocabulary.from_intents(dataset.intents, cfg.wake_word)
+        vocab = CommandVocabulary.from_intents(dataset.intents, cfg.wake_word,
+                                             max_words=cfg.grammar_max_words)
         recognizer = create_recognizer(
             cfg.engine, vocab, models_dir=cfg.models_dir, vosk_model=cfg.vosk_model,
             pocketsphinx=cfg.pocketsphinx,

@@ -53,8 +53,8 @@ class EngineUnavailable(RuntimeError):
 
 @dataclass(frozen=True)
 class PocketsphinxSettings:
-    beam: float = 1e-40
-    word_beam: float = 1e-30
+    beam: float = 1e-30
+    word_beam: float = 1e-20
     garbage_weight: float = 1e-2
     filler_prob: float = 1e-8
 

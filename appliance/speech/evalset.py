@@ -1,0 +1,279 @@
+"""Generates the speech evaluation set: synthetic voices, noise at set SNRs, noise changes,
+and distractors, with a manifest for ``exovoice eval-speech``.
+
+    python -m appliance.speech.evalset OUT_DIR [--split tune|heldout|all] [--small]
+
+Voices come from eSpeak NG (formant synthesis, several accents and speeds) and Flite
+(statistical voices, closer to natural speech), both Debian packages. Voices and noises are
+split: ``tune`` is what parameters were chosen on, ``heldout`` is never used for tuning, so the
+report can say how the system does on voices and noise it was not adjusted to.
+
+Noises are synthesised here (no data download): "fan" is low-pass-shaped noise with blade-rate
+harmonics and slow wobble; "babble" is several TTS talkers saying neutral sentences at once;
+"hum" (held-out) is mains hum with brown noise; "white" (held-out) is white noise.
+The mix SNR is set from the speech's active level (frames within 30 dB of its loudest).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import shutil
+import subprocess
+import tempfile
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from appliance.speech.capture import SAMPLE_RATE_HZ, read_wav, write_wav
+
+PAPER_PHRASES = (
+    "keep moving", "don't change", "maintain speed", "stand up", "stand", "sit down", "sit",
+    "stop moving", "stop", "walk forward", "walk", "move forward", "move", "forward",
+    "slow down", "slow", "speed up", "go faster", "faster",
+)
+PHRASE_INTENT = {
+    "keep moving": "maintain", "don't change": "maintain", "maintain speed": "maintain",
+    "stand up": "stand", "stand": "stand", "sit down": "sit", "sit": "sit",
+    "stop moving": "stop", "stop": "stop", "walk forward": "walk", "walk": "walk",
+    "move forward": "walk", "move": "walk", "forward": "walk", "slow down": "slow_down",
+    "slow": "slow_down", "speed up": "speed_up", "go faster": "speed_up", "faster": "speed_up",
+}
+# Natural variants around the wake word: (text, intent)
+VARIANTS = (
+    ("robot, please stop now", "stop"), ("robot, please sit down", "sit"),
+    ("okay robot, stand up", "stand"), ("robot, walk forward please", "walk"),
+    ("robot, slow down please", "slow_down"), ("robot, speed up now", "speed_up"),
+    ("robot, stop", "stop"), ("robot, please keep moving", "maintain"),
+)
+DISTRACTORS = (
+    "hello", "slow and steady", "stand by me", "hello, how are you", "stop", "walk forward",
+    "sit down", "slow down please", "the weather is nice today", "I will go faster tomorrow",
+    "robot", "hello robot", "what time is it", "let me sit here for a while",
+)
+BABBLE_SENTENCES = (
+    "the meeting was moved to the afternoon", "she bought three apples at the market",
+    "can you pass me the salt", "my brother lives in a small town", "the train leaves at nine",
+    "we painted the kitchen yellow", "there is a book on the table", "it rained all weekend",
+)
+
+
+@dataclass(frozen=True)
+class Voice:
+    engine: str  # espeak or flite
+    name: str
+    speed_wpm: int = 160
+
+    @property
+    def label(self) -> str:
+        return f"{self.engine}-{self.name.replace('+', '_')}-{self.speed_wpm}"
+
+
+TUNE_VOICES = (
+    Voice("espeak", "en-us", 150), Voice("espeak", "en-gb+m3", 175),
+    Voice("flite", "awb"), Voice("flite", "rms"),
+)
+HELDOUT_VOICES = (
+    Voice("espeak", "en-029+f2", 140), Voice("espeak", "en-gb-scotland", 165),
+    Voice("espeak", "en-us-nyc+m5", 185), Voice("flite", "slt"), Voice("flite", "kal16"),
+)
+TUNE_NOISES = ("fan", "babble")
+HELDOUT_NOISES = ("hum", "white")
+
+
+def synthesize(voice: Voice, text: str, tmp: Path) -> np.ndarray:
+    out = tmp / "tts.wav"
+    if voice.engine == "espeak":
+        cmd = ["espeak-ng", "-v", voice.name, "-s", str(voice.speed_wpm), "-w", str(out), text]
+    elif voice.engine == "flite":
+        cmd = ["flite", "-voice", voice.name, "-t", text, "-o", str(out)]
+    else:
+        raise ValueError(voice.engine)
+    subprocess.run(cmd, check=True, capture_output=True)
+    x = read_wav(out).astype(np.float32)
+    return x
+
+
+def active_power(x: np.ndarray) -> float:
+    """Mean power of frames within 30 dB of the loudest (speech level without the pauses)."""
+    n = len(x) // 160 * 160
+    frames = x[:n].reshape(-1, 160).astype(np.float64)
+    p = np.mean(frames**2, axis=1) + 1e-9
+    active = p[p > p.max() * 1e-3]
+    return float(np.mean(active))
+
+
+def make_noise(kind: str, n: int, rng: np.random.Generator, tmp: Path | None = None
+               ) -> np.ndarray:
+    t = np.arange(n) / SAMPLE_RATE_HZ
+    if kind == "fan":
+        white = rng.standard_normal(n)
+        spec = np.fft.rfft(white)
+        f = np.fft.rfftfreq(n, 1 / SAMPLE_RATE_HZ)
+        spec *= 1.0 / (1.0 + (f / 400.0) ** 1.5)  # broadband roar, low-pass shaped
+        x = np.fft.irfft(spec, n)
+        blade_hz = rng.uniform(90, 140)
+        for k in (1, 2, 3):
+            x += 0.3 * x.std() / k * np.sin(2 * np.pi * k * blade_hz * t + rng.uniform(0, 6))
+        x *= 1.0 + 0.15 * np.sin(2 * np.pi * rng.uniform(0.3, 1.0) * t)
+    elif kind == "hum":
+        brown = np.cumsum(rng.standard_normal(n))
+        brown -= np.convolve(brown, np.ones(801) / 801, mode="same")
+        x = brown / (brown.std() + 1e-9)
+        for k in (1, 2, 3, 5):
+            x += 0.8 / k * np.sin(2 * np.pi * 50 * k * t)
+    elif kind == "white":
+        x = rng.standard_normal(n)
+    elif kind == "babble":
+        if tmp is None:
+            raise ValueError("babble needs a temporary folder")
+        bank = _babble_bank(tmp)
+        start = int(rng.integers(0, len(bank) - 1))
+        x = np.tile(bank, n // len(bank) + 2)[start : start + n]
+    else:
+        raise ValueError(f"unknown noise {kind!r}")
+    return x / (np.sqrt(np.mean(x**2)) + 1e-12)
+
+
+_BABBLE_CACHE: dict[Path, np.ndarray] = {}
+
+
+def _babble_bank(tmp: Path) -> np.ndarray:
+    """About 12 s of six overlapping talkers, made once per run and sliced at random."""
+    if tmp not in _BABBLE_CACHE:
+        rng = np.random.default_rng(11)
+        n = 12 * SAMPLE_RATE_HZ
+        x = np.zeros(n)
+        talkers = (*TUNE_VOICES, *HELDOUT_VOICES)
+        for i in range(6):
+            parts = [synthesize(talkers[(i * 3 + k) % len(talkers)], s, tmp)
+                     for k, s in enumerate(BABBLE_SENTENCES[i % 3 :: 2])]
+            track = np.concatenate(parts)
+            track = track / (np.sqrt(active_power(track)) + 1e-9)
+            track = np.tile(track, n // len(track) + 2)
+            start = int(rng.integers(0, len(track) - n))
+            x += track[start : start + n] * (0.6 + 0.4 * (i % 2))
+        _BABBLE_CACHE[tmp] = x
+    return _BABBLE_CACHE[tmp]
+
+
+@dataclass(frozen=True)
+class Item:
+    name: str
+    text: str
+    intent: str  # or "none"
+    condition: str
+    samples: np.ndarray
+    speech_end_s: float | None
+
+
+def _place(speech: np.ndarray, lead_s: float, tail_s: float) -> tuple[np.ndarray, float]:
+    lead = int(lead_s * SAMPLE_RATE_HZ)
+    out = np.concatenate([np.zeros(lead), speech, np.zeros(int(tail_s * SAMPLE_RATE_HZ))])
+    p = np.abs(speech) > 0.01 * np.abs(speech).max()
+    last = int(np.nonzero(p)[0][-1]) if p.any() else len(speech)
+    return out, (lead + last) / SAMPLE_RATE_HZ
+
+
+def _mix(clean: np.ndarray, noise: np.ndarray, snr_db: float, speech_power: float
+         ) -> np.ndarray:
+    gain = np.sqrt(speech_power / (10 ** (snr_db / 10.0)))
+    return clean + gain * noise[: len(clean)]
+
+
+def _to_int16(x: np.ndarray, peak: float = 0.5) -> np.ndarray:
+    m = np.abs(x).max()
+    scale = peak * 32767 / m if m > 0 else 1.0
+    return np.clip(np.round(x * scale), -32768, 32767).astype(np.int16)
+
+
+def generate_items(
+    voices: tuple[Voice, ...], noises: tuple[str, ...], *, seed: int = 7, small: bool = False,
+    snrs_db: tuple[float, ...] = (20.0, 10.0, 5.0, 0.0),
+) -> Iterator[Item]:
+    rng = np.random.default_rng(seed)
+    commands = [(f"robot {p}", PHRASE_INTENT[p]) for p in PAPER_PHRASES] + list(VARIANTS)
+    if small:
+        commands = commands[::3]
+    with tempfile.TemporaryDirectory() as tmp_name:
+        tmp = Path(tmp_name)
+        for voice in voices:
+            for i, (text, intent) in enumerate(commands):
+                speech = synthesize(voice, text, tmp)
+                power = active_power(speech)
+                clean, end_s = _place(speech, 0.5, 0.6)
+                base = f"{voice.label}-cmd{i:02d}"
+                yield Item(f"{base}-clean", text, intent, "clean", _to_int16(clean), end_s)
+                # Each command once per noise at one SNR (rotating), to keep the set small.
+                for k, noise in enumerate(noises):
+                    snr = snrs_db[(i + k) % len(snrs_db)]
+                    n = make_noise(noise, len(clean), rng, tmp)
+                    yield Item(f"{base}-{noise}{snr:g}", text, intent, f"{noise}_{snr:g}dB",
+                               _to_int16(_mix(clean, n, snr, power)), end_s)
+                if i % 2 == 0:
+                    # Quiet, then noise starts; the command follows within 2 s.
+                    delay_s = (0.3, 0.8, 1.5)[(i // 2) % 3]
+                    quiet_s = 2.0
+                    placed, end_s2 = _place(speech, quiet_s + delay_s, 0.6)
+                    noise = noises[(i // 2) % len(noises)]
+                    n = make_noise(noise, len(placed), rng, tmp)
+                    n[: int(quiet_s * SAMPLE_RATE_HZ)] *= 0.01
+                    yield Item(f"{base}-change", text, intent, "noise_change_10dB",
+                               _to_int16(_mix(placed, n, 10.0, power)), end_s2)
+            for j, text in enumerate(DISTRACTORS if not small else DISTRACTORS[::2]):
+                speech = synthesize(voice, text, tmp)
+                clean, _ = _place(speech, 0.5, 0.6)
+                noise = noises[j % len(noises)]
+                mixed = _mix(clean, make_noise(noise, len(clean), rng, tmp), 10.0,
+                             active_power(speech)) if j % 2 else clean
+                cond = "distractor_speech"
+                yield Item(f"{voice.label}-distractor{j:02d}", text, "none", cond,
+                           _to_int16(mixed), None)
+        # Non-speech: silence, pure noise, white noise, clipping, DC offset.
+        n = 3 * SAMPLE_RATE_HZ
+        yield Item("silence", "", "none", "distractor_nonspeech", np.zeros(n, np.int16), None)
+        for noise in noises:
+            yield Item(f"noise-{noise}", "", "none", "distractor_nonspeech",
+                       _to_int16(make_noise(noise, n, rng, tmp), 0.3), None)
+
+
+def write_set(out_dir: Path, items: Iterator[Item]) -> Path:
+    out_dir.mkdir(parents=True, exist_ok=True)
+    manifest = out_dir / "manifest.csv"
+    with manifest.open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["wav", "transcript", "intent", "condition", "speech_end_s"])
+        for item in items:
+            write_wav(out_dir / f"{item.name}.wav", item.samples)
+            w.writerow([f"{item.name}.wav", item.text, item.intent, item.condition,
+                        "" if item.speech_end_s is None else f"{item.speech_end_s:.3f}"])
+    return manifest
+
+
+def tools_available() -> bool:
+    return shutil.which("espeak-ng") is not None and shutil.which("flite") is not None
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("out_dir", type=Path)
+    ap.add_argument("--split", choices=("tune", "heldout", "all"), default="all")
+    ap.add_argument("--small", action="store_true", help="a third of the commands")
+    ap.add_argument("--seed", type=int, default=7)
+    args = ap.parse_args(argv)
+    if args.split == "tune":
+        voices, noises = TUNE_VOICES, TUNE_NOISES
+    elif args.split == "heldout":
+        voices, noises = HELDOUT_VOICES, HELDOUT_NOISES
+    else:
+        voices, noises = TUNE_VOICES + HELDOUT_VOICES, TUNE_NOISES + HELDOUT_NOISES
+    manifest = write_set(args.out_dir, generate_items(voices, noises, seed=args.seed,
+                                                      small=args.small))
+    print(manifest)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

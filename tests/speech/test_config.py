@@ -1,0 +1,43 @@
+import pytest
+
+from appliance.settings import ConfigError
+from appliance.speech.config import load_speech_config, parse_speech_config
+
+
+def test_shipped_config_parses():
+    cfg = load_speech_config()
+    assert cfg.engine == "pocketsphinx" and cfg.wake_word == "robot"
+    assert cfg.endpoint.hangover_complete_s <= cfg.endpoint.hangover_incomplete_s
+
+
+def test_defaults_from_empty_table():
+    assert parse_speech_config(None).engine == "pocketsphinx"
+
+
+@pytest.mark.parametrize(
+    ("table", "key"),
+    [
+        ({"engine": "whisper"}, "speech.engine"),
+        ({"wake_word": "robot!"}, "speech.wake_word"),
+        ({"wake_word": 3}, "speech.wake_word"),
+        ({"min_word_confidence": 1.5}, "speech.min_word_confidence"),
+        ({"typo_key": 1}, "speech.typo_key"),
+        ({"endpoint": {"end_threshold": 0.9, "start_threshold": 0.5}},
+         "speech.endpoint.end_threshold"),
+        ({"endpoint": {"max_utterance_s": 100}}, "speech.endpoint.max_utterance_s"),
+        ({"denoise": {"enabled": "yes"}}, "speech.denoise.enabled"),
+        ({"pocketsphinx": {"beam": 2}}, "speech.pocketsphinx.beam"),
+        ({"vosk_model": "../x/y"}, "speech.vosk_model"),
+    ],
+)
+def test_bad_values_name_the_key(table, key):
+    with pytest.raises(ConfigError) as exc:
+        parse_speech_config(table, "exovoice.toml")
+    assert exc.value.key == key
+
+
+def test_relative_paths_resolve_next_to_the_config(tmp_path):
+    cfg = parse_speech_config({"intents_path": "my_intents.yaml", "models_dir": "models"},
+                              str(tmp_path / "exovoice.toml"))
+    assert cfg.intents_path == tmp_path / "my_intents.yaml"
+    assert cfg.models_dir == tmp_path / "models"
