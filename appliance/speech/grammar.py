@@ -110,16 +110,22 @@ def jsgf_grammar(vocab: CommandVocabulary, garbage_weight: float) -> str:
         "#JSGF V1.0;",
         "grammar exovoice;",
     ]
+    # The wake word is optional in the grammar on purpose: if the decoder had to output it,
+    # "walk forward" said to someone else would come out as "robot walk forward". Letting
+    # the acoustics decide whether it was said, and gating afterwards, keeps that out.
+    command = f"[{vocab.wake_word}] [<filler>+] <command> [<filler>+]"
+    wake_only = f"{vocab.wake_word} [<filler>+]"
     if vocab.garbage and garbage_weight > 0:
         lines += [
-            f"public <utterance> = /1/ <command_utterance> | /{garbage_weight:.6g}/ <garbage>;",
-            f"<command_utterance> = {vocab.wake_word} [<filler>+] <command> [<filler>+];",
+            f"public <utterance> = /1/ <command_utterance> | /1/ {wake_only} "
+            f"| /{garbage_weight:.6g}/ <garbage>;",
+            f"<command_utterance> = {command};",
             # One word, no loop: a loop over garbage words costs RTF ~1 and inserts words
             # everywhere; the decoder's [SPEECH]/[NOISE] fillers absorb the rest.
             f"<garbage> = {' | '.join(vocab.garbage)};",
         ]
     else:
-        lines.append(f"public <utterance> = {vocab.wake_word} [<filler>+] <command> [<filler>+];")
+        lines.append(f"public <utterance> = {command} | {wake_only};")
     lines += [f"<filler> = {fillers};", f"<command> = {commands};"]
     return "\n".join(lines) + "\n"
 

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import shutil
 import subprocess
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -40,13 +39,3 @@ def tts(tmp_path_factory):
         return cache[key]
 
     return make
-
-
-def events_for(pipeline, samples):
-    from appliance.speech.capture import split_frames
-
-    pipeline.reset()
-    return list(pipeline.process(split_frames(np.asarray(samples, dtype=np.int16))))
-
-
-DEMO_DIR = Path(__file__).resolve().parents[2] / "appliance" / "speech" / "data" / "demo"

@@ -21,7 +21,7 @@ class ScriptedSoundDevice:
         return [{"name": "HDA Intel: built-in", "max_input_channels": 2},
                 {"name": "Jabra EVOLVE 20 USB", "max_input_channels": 1}]
 
-    def InputStream(self, **kwargs):  # noqa: N802 - the library's name
+    def InputStream(self, **kwargs):
         self.opened += 1
         if self.opened in (2, 3):
             raise PortAudioError("Error opening InputStream: device unavailable")

@@ -1,0 +1,106 @@
+"""The whole pipeline with the real PocketSphinx model, RNNoise and the shipped NLU."""
+
+from __future__ import annotations
+
+import io
+import json
+
+import numpy as np
+import pytest
+from speech_helpers import DEMO_DIR, events_for
+
+from appliance.speech.capture import read_wav, to_mono_16k
+from appliance.speech.events import JsonlPublisher
+from appliance.speech.pipeline import SpeechPipeline
+
+DEMO = {
+    "01_sit.wav": "sit", "02_stand.wav": "stand", "03_walk.wav": "walk",
+    "04_speed_up.wav": "speed_up", "05_slow_down.wav": "slow_down", "06_stop.wav": "stop",
+    "07_sit.wav": "sit",
+}
+
+
+@pytest.mark.parametrize(("name", "intent"), sorted(DEMO.items()))
+def test_demo_wavs_decode_to_their_intent(pipeline, name, intent):
+    events = events_for(pipeline, read_wav(DEMO_DIR / name))
+    assert [e.intent for e in events if e.intent] == [intent]
+    event = next(e for e in events if e.intent)
+    assert event.wake_word and event.engine == "pocketsphinx"
+    assert "robot" not in event.command_text.split()
+    assert 0.0 < event.confidence <= 1.0
+    assert event.timings.audio_start_s < event.timings.audio_end_s <= event.timings.decided_at_s
+
+
+def test_other_rate_and_channels_decode_the_same(pipeline):
+    import soxr
+
+    x = read_wav(DEMO_DIR / "06_stop.wav").astype(np.float32)
+    x44 = soxr.resample(x, 16000, 44100)
+    stereo = np.stack([x44, x44 * 0.5], axis=1)
+    back = to_mono_16k(stereo, 44100)
+    assert [e.intent for e in events_for(pipeline, back) if e.intent] == ["stop"]
+
+
+@pytest.mark.parametrize("text", ["stop", "sit down", "walk forward", "hello",
+                                  "slow and steady", "stand by me"])
+def test_speech_without_the_wake_word_never_yields_an_intent(pipeline, tts, text):
+    events = events_for(pipeline, tts(text))
+    assert all(e.intent is None for e in events), [(e.text, e.intent) for e in events]
+
+
+def _bad_inputs() -> dict[str, np.ndarray]:
+    rng = np.random.default_rng(0)
+    n = 3 * 16000
+    t = np.arange(n) / 16000
+    return {
+        "silence": np.zeros(n),
+        "dc_offset": np.full(n, 12000.0),
+        "white_noise": rng.normal(0, 8000, n),
+        "clipped_noise": np.clip(rng.normal(0, 30000, n), -32768, 32767),
+        "clipped_square": 32767 * np.sign(np.sin(2 * np.pi * 220 * t)),
+        "full_scale_alternating": 32767 * (-1.0) ** np.arange(n),
+    }
+
+
+@pytest.mark.parametrize("name", sorted(_bad_inputs()))
+def test_bad_input_gives_no_intent_and_no_crash(pipeline, name):
+    x = np.clip(_bad_inputs()[name], -32768, 32767).astype(np.int16)
+    assert all(e.intent is None for e in events_for(pipeline, x))
+
+
+def test_clipped_command_is_never_a_wrong_intent(pipeline):
+    x = read_wav(DEMO_DIR / "02_stand.wav").astype(np.float32) * 12
+    x = np.clip(x, -32768, 32767).astype(np.int16)
+    assert [e.intent for e in events_for(pipeline, x) if e.intent] in ([], ["stand"])
+
+
+def test_dc_offset_on_a_command(pipeline):
+    x = read_wav(DEMO_DIR / "04_speed_up.wav").astype(np.int32) + 6000
+    x = np.clip(x, -32768, 32767).astype(np.int16)
+    assert [e.intent for e in events_for(pipeline, x) if e.intent] in ([], ["speed_up"])
+
+
+def test_another_wake_word(pipeline):
+    other = SpeechPipeline(pipeline.config.replace(wake_word="computer"), pipeline.recognizer,
+                           pipeline.vocab, pipeline.intent_parser)
+    # The decoder still knows "robot" (its grammar), but the gate now wants "computer".
+    assert all(e.intent is None for e in events_for(other, read_wav(DEMO_DIR / "06_stop.wav")))
+
+
+def test_run_publishes_jsonl(pipeline):
+    from appliance.speech.capture import WavFileSource
+
+    out = io.StringIO()
+    pipeline.reset()
+    n = pipeline.run(WavFileSource(DEMO_DIR / "03_walk.wav"), JsonlPublisher(out))
+    lines = [json.loads(line) for line in out.getvalue().splitlines()]
+    assert n == len(lines) >= 1
+    fired = [r for r in lines if r["intent"]]
+    assert fired[0]["intent"] == "walk"
+    assert set(fired[0]) >= {"text", "intent", "confidence", "engine", "timings"}
+
+
+def test_rtf_is_reported(pipeline):
+    events_for(pipeline, read_wav(DEMO_DIR / "01_sit.wav"))
+    stats = pipeline.stats()
+    assert stats.audio_s > 1.0 and stats.rtf > 0.0
