@@ -66,6 +66,7 @@ for word in $(cat /proc/cmdline); do
     case "$word" in
         hil.job=*) JOB="${word#hil.job=}" ;;
         hil.modules=*) MODULES="${word#hil.modules=}" ;;
+        hil.project=*) PROJECT="${word#hil.project=}" ;;
     esac
 done
 KVER=$(uname -r)
@@ -82,9 +83,13 @@ mount -t sysfs sysfs $R/sys
 mount -t devtmpfs devtmpfs $R/dev
 mkdir -p $R/dev/pts $R/dev/shm
 mount -t devpts devpts $R/dev/pts
+# the checkout may live under /tmp or /run (CI clones anywhere): keep it visible, writable
+# through the overlay, above the fresh tmpfs mounts
+if [ -n "$PROJECT" ]; then mkdir -p /mnt/project; mount --bind "$R$PROJECT" /mnt/project; fi
 mount -t tmpfs tmpfs $R/dev/shm
 mount -t tmpfs tmpfs $R/tmp
 mount -t tmpfs tmpfs $R/run
+if [ -n "$PROJECT" ]; then mkdir -p "$R$PROJECT"; mount --bind /mnt/project "$R$PROJECT"; fi
 mkdir -p "$R$JOB" "$R/lib/modules/$KVER"
 mount -t 9p -o trans=virtio,version=9p2000.L,msize=512000,cache=none hostjob "$R$JOB" \
     || { say "cannot mount the job share"; finish 122; }

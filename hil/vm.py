@@ -109,6 +109,7 @@ def qemu_argv(vm: PreparedVm, job_dir: Path, settings: VmSettings) -> list[str]:
             "mitigations=off",
             f"hil.job={job_dir}",
             f"hil.modules={vm.kernel.modules_dir}",
+            f"hil.project={PROJECT_DIR}",
         ]
     )
     # The unpacked ELF boots through PVH, skipping the slow in-guest decompression.
