@@ -17,9 +17,13 @@ $(STAMP): requirements.lock pyproject.toml
 
 venv: $(STAMP)
 
+# The main job: recorded voice commands -> speech pipeline -> intent socket -> motion loop ->
+# simulated Exo-H3 on python-can's in-process virtual bus; writes out/demo/. Also writes the
+# scripted motion-only session (exovoice simulate) next to it.
 demo: $(STAMP)
+	$(PY) -m appliance.cli demo --out out/demo
 	$(PY) -m appliance.cli simulate --script "0:stand 5:walk 15:speed_up 25:slow_down 35:stop 42:sit" \
-		--duration 50 --out out/demo/run.csv --plot out/demo/run.png
+		--duration 50 --out out/demo/simulate.csv --plot out/demo/simulate.png
 
 test: $(STAMP)
 	$(PY) -m pytest
