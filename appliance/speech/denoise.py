@@ -11,6 +11,7 @@ frames arriving slightly later, which the latency measurement includes.
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 from dataclasses import dataclass
 
@@ -73,10 +74,8 @@ class RnnoiseDenoiser:
             self._state = None
 
     def __del__(self) -> None:
-        try:
+        with contextlib.suppress(Exception):  # interpreter shutdown: the library may be gone
             self._free()
-        except Exception:
-            pass
 
     def process(self, frame: np.ndarray) -> list[DenoisedFrame]:
         up = self._up.resample_chunk(frame.astype(np.float32))
@@ -93,7 +92,7 @@ class RnnoiseDenoiser:
             self._last_prob = probs[-1]
             down = self._down.resample_chunk(np.concatenate(out48))
             self._pending16 = np.concatenate((self._pending16, down))
-        result = []
+        result: list[DenoisedFrame] = []
         while len(self._pending16) >= FRAME_SAMPLES:
             samples = np.clip(np.round(self._pending16[:FRAME_SAMPLES]), -32768, 32767)
             self._pending16 = self._pending16[FRAME_SAMPLES:]

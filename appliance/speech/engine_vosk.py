@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import logging
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -52,7 +53,7 @@ class VoskRecognizer:
         self.grammar = json.dumps(vosk_grammar(vocab))
         self._rec = self._new_recognizer()
 
-    def _new_recognizer(self):  # type: ignore[no-untyped-def]
+    def _new_recognizer(self) -> Any:
         rec = self._vosk.KaldiRecognizer(self._model, SAMPLE_RATE_HZ, self.grammar)
         rec.SetWords(True)
         return rec

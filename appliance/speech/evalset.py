@@ -232,11 +232,12 @@ def generate_items(
                 yield Item(f"{voice.label}-distractor{j:02d}", text, "none", cond,
                            _to_int16(mixed), None)
         # Non-speech: silence, pure noise, white noise, clipping, DC offset.
-        n = 3 * SAMPLE_RATE_HZ
-        yield Item("silence", "", "none", "distractor_nonspeech", np.zeros(n, np.int16), None)
+        n_samples = 3 * SAMPLE_RATE_HZ
+        yield Item("silence", "", "none", "distractor_nonspeech",
+                   np.zeros(n_samples, np.int16), None)
         for noise in noises:
             yield Item(f"noise-{noise}", "", "none", "distractor_nonspeech",
-                       _to_int16(make_noise(noise, n, rng, tmp), 0.3), None)
+                       _to_int16(make_noise(noise, n_samples, rng, tmp), 0.3), None)
 
 
 def write_set(out_dir: Path, items: Iterator[Item]) -> Path:
@@ -263,6 +264,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--small", action="store_true", help="a third of the commands")
     ap.add_argument("--seed", type=int, default=7)
     args = ap.parse_args(argv)
+    voices: tuple[Voice, ...]
+    noises: tuple[str, ...]
     if args.split == "tune":
         voices, noises = TUNE_VOICES, TUNE_NOISES
     elif args.split == "heldout":

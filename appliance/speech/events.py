@@ -19,7 +19,7 @@ class Timings:
     audio_start_s: float
     audio_end_s: float  # last frame judged speech by the endpointer
     decided_at_s: float  # stream position when the endpointer closed the utterance
-    finalize_ms: float  # recogniser finalisation + wake word + NLU after that point
+    finalize_ms: float  # CPU ms of recogniser finalisation + wake word + NLU after that point
     latency_ms: float  # decided_at - audio_end + finalize: end of speech -> event
 
 

@@ -48,7 +48,7 @@ def test_8bit_and_24bit_are_read(tmp_path):
 def test_unreadable_file_is_one_clear_error(tmp_path, content):
     p = tmp_path / "bad.wav"
     p.write_bytes(content)
-    with pytest.raises(AudioReadError, match="bad.wav"):
+    with pytest.raises(AudioReadError, match=r"bad\.wav"):
         WavFileSource(p)
 
 
