@@ -233,10 +233,9 @@ class MotionController:
             return None
         if q.shape != (N_JOINTS,) or v.shape != (N_JOINTS,):
             return None
-        if not (np.isfinite(q).all() and np.isfinite(v).all()):
-            return None
-        if ((q < self._plausible_min_deg).any() or (q > self._plausible_max_deg).any()
-                or (np.abs(v) > _PLAUSIBLE_VELOCITY_DEG_S).any()):
+        # NaN compares False, so these range checks also refuse NaN and infinities
+        if not (((q >= self._plausible_min_deg) & (q <= self._plausible_max_deg)).all()
+                and (np.abs(v) <= _PLAUSIBLE_VELOCITY_DEG_S).all()):
             return None
         return q, v
 
