@@ -162,6 +162,7 @@ def signal_fault(path: str | Path, message: str, *, repeat_s: float = 60.0,
             time.sleep(repeat_s if duration_s is None else min(repeat_s, duration_s))
     finally:
         if led is not None:
+            led.off()
             led.close()
 
 

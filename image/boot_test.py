@@ -35,12 +35,15 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 
 PROBE = r"""#!/bin/sh
-# Runs in the guest as kernel-command-line.service (systemd.run=).
+# Runs in the guest as exovoice-probe.service (started through systemd.run=).
 exec >/dev/console 2>&1
 echo EXOVOICE-PROBE-BEGIN
 i=0
 while [ "$(systemctl is-active multi-user.target)" != active ] && [ $i -lt 900 ]; do
     sleep 1; i=$((i + 1))
+    if [ $((i % 20)) = 0 ]; then
+        echo "WAIT ${i}s: $(systemctl list-jobs --no-legend --plain | awk '{print $2 "/" $4}' | tr '\n' ' ')"
+    fi
 done
 echo "PROBE multi_user $(systemctl is-active multi-user.target)"
 mu=$(systemctl show -p ActiveEnterTimestampMonotonic --value multi-user.target)
@@ -72,6 +75,7 @@ journalctl -b --no-pager -o short-monotonic -u exovoice-config -u exovoice-motio
     -u exovoice-voice -u exovoice-config-fault | sed 's/^/JOURNAL /'
 systemd-analyze 2>&1 | head -3 | sed 's/^/PROBE analyze /'
 echo EXOVOICE-PROBE-END
+systemctl --no-block poweroff
 """
 
 
@@ -133,10 +137,16 @@ def boot(name: str, img: Path, kernel: Path, initrd: Path, probe: Path, *, snaps
          timeout_s: float, work: Path) -> Boot:
     cmdline = " ".join([
         "console=ttyAMA0,115200", "root=LABEL=EXOROOT", "ro", "rootwait", "fsck.repair=yes",
-        "isolcpus=3", "systemd.show_status=auto",
-        'systemd.run="/bin/sh -c \'mkdir -p /run/probe; mount -o ro LABEL=EXOPROBE /run/probe;'
-        ' exec /bin/sh /run/probe/probe.sh\'"',
-        "systemd.run_success_action=poweroff", "systemd.run_failure_action=poweroff",
+        "isolcpus=3", "systemd.show_status=true",
+        # The probe must not be part of the boot transaction (multi-user.target would wait for
+        # it while it waits for multi-user): systemd.run= only hands it to systemd-run and
+        # returns; the probe powers the machine off itself. systemd.run= alone would also
+        # replace the default target, hence systemd.unit= and systemd.wants=.
+        'systemd.run="/usr/bin/systemd-run --no-block --unit=exovoice-probe /bin/sh -c'
+        " 'mkdir -p /run/probe; mount -o ro LABEL=EXOPROBE /run/probe;"
+        " exec /bin/sh /run/probe/probe.sh'\"",
+        "systemd.run_success_action=none", "systemd.run_failure_action=poweroff",
+        "systemd.unit=multi-user.target", "systemd.wants=kernel-command-line.service",
     ])
     accel = "kvm" if os.access("/dev/kvm", os.W_OK) and os.uname().machine == "aarch64" else "tcg"
     cmd = [

@@ -58,7 +58,17 @@ ROOT=$WORK/rootfs
 rm -rf "$WORK"
 mkdir -p "$WORK/render" "$WORK/wheel" "$DIST"
 
-log "validating $CONFIG and rendering its [image] settings"
+# One snapshot of the config (and its trajectory profiles) for the whole build: what is
+# validated here is exactly what goes onto the boot partition, even if the checkout changes
+# during the build.
+mkdir -p "$WORK/config"
+install -m 0644 "$CONFIG" "$WORK/config/exovoice.toml"
+if [ -d "$(dirname "$CONFIG")/profiles" ]; then
+    cp -r "$(dirname "$CONFIG")/profiles" "$WORK/config/profiles"
+fi
+CONFIG=$WORK/config/exovoice.toml
+
+log "validating the config and rendering its [image] settings"
 "$PY" -m appliance.cli check-config "$CONFIG"
 "$PY" "$IMAGE_SRC/render.py" "$CONFIG" "$WORK/render"
 
@@ -87,6 +97,11 @@ mmdebstrap --mode=root --architectures=arm64 --variant=minbase \
     --customize-hook="\"$IMAGE_SRC/customize.sh\" \"\$1\"" \
     "$SUITE" "$ROOT" "$MIRROR" 2>&1 | grep -v '^I: \(running\|downloading\|extracting\|installing\)' || true
 [ -e "$ROOT/opt/exovoice/.built" ] || die "mmdebstrap or the customize hook failed (see above)"
+# mmdebstrap empties /etc/machine-id so that each system makes its own at first boot; on a
+# read-only root that would be a new id at every boot (and a new journal directory on the log
+# partition each time, and systemd's first-boot units every time): fix one per image.
+systemd-machine-id-setup --root="$ROOT" >/dev/null
+[ -s "$ROOT/etc/machine-id" ] || die "could not set /etc/machine-id"
 log "root file system ready: $(du -sm --exclude=./boot/firmware "$ROOT" | cut -f1) MiB"
 
 # --- partitions -----------------------------------------------------------------------------
@@ -100,8 +115,8 @@ log "file systems: boot ${BOOT_MIB} MiB FAT32, root ${ROOT_MIB} MiB ext4 (read-o
 mkfs.vfat -F 32 -n EXOBOOT -C "$WORK/boot.part" $(( BOOT_MIB * 1024 )) >/dev/null
 mcopy -s -p -m -i "$WORK/boot.part" "$BOOTFS"/* ::/
 E2OPTS=(-q -t ext4 -E "root_owner=0:0")
-mkfs.ext4 "${E2OPTS[@]}" -L EXOROOT -m 0 -d "$ROOT" "$WORK/root.part" "${ROOT_MIB}M"
-mkfs.ext4 "${E2OPTS[@]}" -L EXOLOG -m 0 -d "$LOGFS" "$WORK/log.part" "${LOG_MIB}M"
+mkfs.ext4 "${E2OPTS[@]}" -L EXOROOT -m 0 -d "$ROOT" "$WORK/root.part" "${ROOT_MIB}M" >/dev/null
+mkfs.ext4 "${E2OPTS[@]}" -L EXOLOG -m 0 -d "$LOGFS" "$WORK/log.part" "${LOG_MIB}M" >/dev/null
 
 IMG=$WORK/$NAME.img
 P1=4; P2=$(( P1 + BOOT_MIB )); P3=$(( P2 + ROOT_MIB )); TOTAL=$(( P3 + LOG_MIB ))
@@ -121,7 +136,7 @@ rm -f "$WORK/boot.part" "$WORK/root.part" "$WORK/log.part"
 cp "$BOOTFS"/vmlinuz-* "$WORK/vmlinuz" && cp "$BOOTFS"/initrd.img-* "$WORK/initrd.img"
 
 log "compressing (xz)"
-xz -T0 -6 -c "$IMG" > "$DIST/$NAME.img.xz.part"
+xz -T0 -${XZ_LEVEL:-3} -c "$IMG" > "$DIST/$NAME.img.xz.part"
 mv "$DIST/$NAME.img.xz.part" "$DIST/$NAME.img.xz"
 (cd "$DIST" && sha256sum "$NAME.img.xz" > "$NAME.img.xz.sha256")
 

@@ -26,8 +26,6 @@ sed -i "s/^127\.0\.1\.1.*/127.0.1.1\t$(cat "$WORK/render/hostname")/" "$ROOT/etc
 
 log "service user and groups (systemd-sysusers --root)"
 systemd-sysusers --root="$ROOT" "$ROOT/usr/lib/sysusers.d/exovoice.conf"
-# A fixed machine id: the root is read-only, and the persistent journal is filed under it.
-rm -f "$ROOT/etc/machine-id" && systemd-machine-id-setup --root="$ROOT" >/dev/null
 
 log "venv $VENV (python3 -m venv in the image, packages installed from the host for aarch64)"
 chroot "$ROOT" python3 -m venv --without-pip "$VENV"
@@ -80,6 +78,11 @@ if [ -d "$(dirname "$CONFIG")/profiles" ]; then
     mkdir -p "$FW/profiles"
     install -m 0644 "$(dirname "$CONFIG")"/profiles/*.toml "$FW/profiles/"
 fi
+# The commands' default config (/etc/exovoice/exovoice.toml, e.g. for `exovoice send stop`)
+# is the wearer's file on the boot partition.
+mkdir -p "$ROOT/etc/exovoice"
+ln -sfn /boot/firmware/exovoice.toml "$ROOT/etc/exovoice/exovoice.toml"
+ln -sfn /boot/firmware/profiles "$ROOT/etc/exovoice/profiles"
 grep -q '^dtoverlay=exovoice-mcp2515' "$FW/config.txt"
 grep -q 'root=LABEL=EXOROOT' "$FW/cmdline.txt"
 
