@@ -42,7 +42,8 @@ i=0
 while [ "$(systemctl is-active multi-user.target)" != active ] && [ $i -lt 900 ]; do
     sleep 1; i=$((i + 1))
     if [ $((i % 20)) = 0 ]; then
-        echo "WAIT ${i}s: $(systemctl list-jobs --no-legend --plain | awk '{print $2 "/" $4}' | tr '\n' ' ')"
+        jobs=$(systemctl list-jobs --no-legend --plain | awk '{print $2 "/" $4}' | tr '\n' ' ')
+        echo "WAIT ${i}s: $jobs"
     fi
 done
 echo "PROBE multi_user $(systemctl is-active multi-user.target)"
@@ -171,11 +172,12 @@ def boot(name: str, img: Path, kernel: Path, initrd: Path, probe: Path, *, snaps
     b = Boot(name, text, wall)
     block = text.split("EXOVOICE-PROBE-BEGIN", 1)[-1].split("EXOVOICE-PROBE-END", 1)[0]
     for line in block.splitlines():
-        if line.startswith("PROBE "):
-            key, _, rest = line[6:].partition(" ")
-            b.probe.setdefault(key, []).append(rest)
-        elif line.startswith("JOURNAL "):
-            b.journal.append(line[8:])
+        # The serial console is shared with the login prompt: a marker may not start the line.
+        if "PROBE " in line:
+            key, _, rest = line.split("PROBE ", 1)[1].partition(" ")
+            b.probe.setdefault(key, []).append(rest.strip())
+        elif "JOURNAL " in line:
+            b.journal.append(line.split("JOURNAL ", 1)[1])
     for rest in b.probe.get("unit", []):
         unit, *pairs = rest.split()
         b.units[unit] = dict(p.split("=", 1) for p in pairs if "=" in p)
@@ -285,7 +287,7 @@ def main(argv: list[str]) -> int:
 
     mu = first(good, "multi_user_us")
     multi_user_s = int(mu) / 1e6 if mu.isdigit() else float("nan")
-    analyze = " | ".join(good.probe.get("analyze", []))
+    analyze = " | ".join(x for x in good.probe.get("analyze", []) if "Startup finished" in x)
     report = (f"boot (QEMU virt, TCG, 4 vCPU cortex-a72, 1 GiB): multi-user.target reached "
               f"{multi_user_s:.1f} s after kernel start; power-on to probe done "
               f"{good.wall_s:.0f} s wall (incl. {args.settle} s settle); {analyze}")

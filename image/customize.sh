@@ -90,7 +90,8 @@ if [ -n "${VOSK_MODEL:-}" ]; then
     sha=${VOSK_MODEL_SHA256:-$(sha256sum "$VOSK_MODEL" | cut -d' ' -f1)}
     log "Vosk model $(basename "$VOSK_MODEL") (sha256 $sha): exovoice models install"
     cp "$VOSK_MODEL" "$ROOT/tmp/vosk-model.zip"
-    chroot "$ROOT" "$VENV/bin/exovoice" models install /tmp/vosk-model.zip --sha256 "$sha"
+    chroot "$ROOT" "$VENV/bin/exovoice" models install /tmp/vosk-model.zip --sha256 "$sha" \
+        --config /boot/firmware/exovoice.toml
     rm -f "$ROOT/tmp/vosk-model.zip"
 else
     log "no VOSK_MODEL: the image uses the pocketsphinx engine (its model ships in the wheel)"
