@@ -3,8 +3,8 @@
 udevadm reads a device's attributes, parents and drivers from sysfs, so each test builds the
 sysfs tree a Raspberry Pi shows for the device (USB headset sound card, MCP2515 network
 interface, GPIO chip) in a temporary directory and bind-mounts it over /sys inside a private
-mount and network namespace: the host's devices, interfaces, /dev and udev database are never
-touched. Any parser warning about the rules fails the test.
+mount and network namespace (with its own /dev and /run): the host's devices, interfaces and
+udev database are never touched. Any parser warning about the rules fails the test.
 """
 
 from __future__ import annotations
@@ -55,12 +55,12 @@ def _udevadm_test(tmp_path: Path, devpath: str, rules: list[Path]) -> tuple[str,
     group.write_text(Path("/etc/group").read_text() + f"gpio:x:{GPIO_GID}:\n")
     empty = tmp_path / "empty"
     empty.mkdir()
-    (tmp_path / "run-udev").mkdir()
     (tmp_path / "dev").mkdir()
     script = f"""
 set -e
 mount --bind {tmp_path}/sys /sys
-mount --bind {tmp_path}/run-udev /run/udev 2>/dev/null || mount -t tmpfs none /run/udev
+mount -t tmpfs none /run
+mkdir -p /run/udev/rules.d
 mount --bind {tmp_path}/dev /dev
 mknod -m 666 /dev/null c 1 3
 mount --bind {group} /etc/group
@@ -71,8 +71,6 @@ done
 mount --bind {rules_dir} /etc/udev/rules.d
 SYSTEMD_DEVICE_VERIFY_SYSFS=0 SYSTEMD_LOG_LEVEL=debug exec {udevadm} test --action=add /sys{devpath}
 """
-    if not Path("/run/udev").is_dir():
-        pytest.skip("!!! SKIPPED: /run/udev missing (no udev installed on this machine)")
     proc = subprocess.run(["unshare", "--mount", "--net", "--propagation", "private",
                            "sh", "-c", script], capture_output=True, text=True, timeout=60)
     log = proc.stderr
