@@ -109,6 +109,10 @@ def parse_speech_config(table: Any, source: str | None = None) -> SpeechConfig:
         max_utterance_s=ep.number("max_utterance_s", de.max_utterance_s, min_value=1.0,
                                   max_value=15.0),
         min_speech_s=ep.number("min_speech_s", de.min_speech_s, min_value=0.0, max_value=1.0),
+        noise_floor_window_s=ep.number("noise_floor_window_s", de.noise_floor_window_s,
+                                       min_value=0.3, max_value=5.0),
+        noise_floor_margin_db=ep.number("noise_floor_margin_db", de.noise_floor_margin_db,
+                                        min_value=0.0, max_value=20.0),
     )
     ep.reject_unknown()
 

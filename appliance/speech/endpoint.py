@@ -32,6 +32,8 @@ class EndpointConfig:
     hangover_incomplete_s: float = 0.5
     max_utterance_s: float = 5.0
     min_speech_s: float = 0.1  # shorter bursts are dropped, not decoded
+    noise_floor_window_s: float = 1.0  # see appliance.speech.vad
+    noise_floor_margin_db: float = 3.0  # 0 disables the level gate
 
 
 class EndpointEvent(Enum):

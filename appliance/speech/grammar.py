@@ -113,8 +113,8 @@ def jsgf_grammar(vocab: CommandVocabulary, garbage_weight: float) -> str:
     # The wake word is optional in the grammar on purpose: if the decoder had to output it,
     # "walk forward" said to someone else would come out as "robot walk forward". Letting
     # the acoustics decide whether it was said, and gating afterwards, keeps that out.
-    command = f"[{vocab.wake_word}] [<filler>+] <command> [<filler>+]"
-    wake_only = f"{vocab.wake_word} [<filler>+]"
+    command = f"[{vocab.wake_word}] [<filler>] <command> [<filler>] [<filler>]"
+    wake_only = f"{vocab.wake_word} [<filler>]"
     if vocab.garbage and garbage_weight > 0:
         lines += [
             f"public <utterance> = /1/ <command_utterance> | /1/ {wake_only} "

@@ -41,6 +41,7 @@ from appliance.speech.events import Publisher, Timings, UtteranceEvent
 from appliance.speech.grammar import CommandVocabulary
 from appliance.speech.noise_change import NoiseChangeDetector
 from appliance.speech.recognizer import Recognizer, create_recognizer
+from appliance.speech.vad import NoiseFloorGate
 from appliance.speech.wake_word import WakeWordGate
 
 log = logging.getLogger(__name__)
@@ -130,6 +131,8 @@ class SpeechPipeline:
             RnnoiseDenoiser() if self.config.denoise.enabled else PassthroughDenoiser())
         self.noise_change = NoiseChangeDetector(self.config.denoise.noise_change_db)
         self.endpointer = Endpointer(self.config.endpoint, self._is_complete)
+        self.level_gate = NoiseFloorGate(self.config.endpoint.noise_floor_window_s,
+                                         self.config.endpoint.noise_floor_margin_db)
         self.gate.reset()
         self._frames_in = 0
         self._processing_s = 0.0
@@ -175,7 +178,8 @@ class SpeechPipeline:
             self.denoiser.reset_network()
             self._resets += 1
         events = []
-        for out in self.endpointer.push(den.samples, den.speech_prob):
+        score = self.level_gate.score(den.samples, den.speech_prob)
+        for out in self.endpointer.push(den.samples, score):
             if out.event is EndpointEvent.START:
                 self._utt_start_frame = self.endpointer.frame_index - len(out.frames) + 1
                 self.recognizer.start()

@@ -56,3 +56,24 @@ def test_short_burst_is_discarded():
 def test_stream_ending_mid_utterance_is_flushed():
     events = run([0.9] * 40)
     assert events[-1][1] is EndpointEvent.END and events[-1][2] == "end_of_stream"
+
+
+def test_level_gate_scores_steady_background_as_no_speech():
+    from appliance.speech.vad import NoiseFloorGate
+
+    rng = np.random.default_rng(1)
+    gate = NoiseFloorGate(window_s=1.0, margin_db=3.0)
+    background = [gate.score((rng.normal(0, 300, 160)).astype(np.int16), 0.9)
+                  for _ in range(200)]
+    assert max(background[120:]) < 0.5  # babble-like "speech" at the floor level is gated
+    loud = [gate.score((rng.normal(0, 3000, 160)).astype(np.int16), 0.9) for _ in range(20)]
+    assert loud[-1] > 0.85  # the wearer, 20 dB above the floor, keeps the probability
+
+
+def test_level_gate_ignores_dc_offset():
+    from appliance.speech.vad import NoiseFloorGate
+
+    gate = NoiseFloorGate()
+    scores = [gate.score(np.full(160, 10000 if i > 100 else 0, np.int16), 1.0)
+              for i in range(200)]
+    assert max(scores[101:]) == 0.0
