@@ -13,33 +13,17 @@ from __future__ import annotations
 
 import argparse
 import gc
-import os
-import platform
 import time
 
 import can
 import numpy as np
+from machine_info import describe_machine
 
 from appliance.can import h3_protocol as p
 from appliance.can.config import CanConfig
 from appliance.can.h3_driver import DriveMode, H3Driver, H3DriverConfig
 from appliance.can.h3_simulator import simulator_from_config
 from appliance.motion.config import load_motion_config
-
-
-def machine() -> str:
-    model = "unknown CPU"
-    try:
-        with open("/proc/cpuinfo") as fh:
-            for line in fh:
-                if line.startswith("model name"):
-                    model = line.split(":", 1)[1].strip()
-                    break
-    except OSError:
-        pass
-    return (f"{model}, {os.cpu_count()} cores, {platform.python_implementation()} "
-            f"{platform.python_version()}, python-can {can.__version__}, "
-            f"load avg {os.getloadavg()[0]:.1f}")
 
 
 def stats_us(samples_s: list[float] | np.ndarray) -> str:
@@ -153,7 +137,7 @@ def main() -> None:
     ap.add_argument("--seconds", type=float, default=5.0, help="cycle benchmark duration")
     ap.add_argument("--n", type=int, default=20000, help="samples for the per-call numbers")
     args = ap.parse_args()
-    print(f"machine: {machine()}")
+    print(f"machine: {describe_machine('python-can ' + can.__version__)}")
     bench_encode(args.n)
     bench_send(args.n)
     bench_decode(args.n // 4)

@@ -12,29 +12,15 @@ from __future__ import annotations
 import argparse
 import gc
 import os
-import platform
 import time
 import tracemalloc
 
 import numpy as np
+from machine_info import describe_machine
 
 from appliance.motion.config import load_motion_config
 from appliance.motion.controller import MotionController
 from appliance.motion.plant import PlantModel
-
-
-def machine() -> str:
-    model = "unknown CPU"
-    try:
-        with open("/proc/cpuinfo") as fh:
-            for line in fh:
-                if line.startswith("model name"):
-                    model = line.split(":", 1)[1].strip()
-                    break
-    except OSError:
-        pass
-    return f"{model}, {os.cpu_count()} cores, {platform.python_implementation()} " \
-           f"{platform.python_version()}, load avg {os.getloadavg()[0]:.1f}"
 
 
 def walking_rig(cfg):
@@ -106,7 +92,7 @@ def main() -> None:
     ap.add_argument("--hours", type=float, default=1.0)
     args = ap.parse_args()
     cfg = load_motion_config()
-    print(f"machine: {machine()}")
+    print(f"machine: {describe_machine()}")
     s = bench_step(cfg)
     print(f"control step (FSM+CPG+trajectories+limits, 6 joints): p50 {s['p50_us']:.1f} us, "
           f"p99 {s['p99_us']:.1f} us, max {s['max_us']:.0f} us  (target p99 <= 100 us)")
