@@ -7,12 +7,14 @@ into fan noise. Measures the intent error rate by delay after the noise step, fo
 - ``steady``: the same noise present from the start (what the change itself costs).
 
     python benchmarks/speech_noise_change.py [--split tune|heldout|all] [--snr-db 5]
+        [--noises fan,hum]
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import os
 import tempfile
 import time
 from pathlib import Path
@@ -65,11 +67,17 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--split", choices=("tune", "heldout", "all"), default="all")
     ap.add_argument("--snr-db", type=float, default=5.0)
+    ap.add_argument("--noises", default="fan,hum",
+                    help="stationary noises, as in the paper's fume hood (default fan,hum)")
     args = ap.parse_args()
     voices = {"tune": TUNE_VOICES, "heldout": HELDOUT_VOICES,
               "all": TUNE_VOICES + HELDOUT_VOICES}[args.split]
-    noises = {"tune": TUNE_NOISES, "heldout": HELDOUT_NOISES,
-              "all": TUNE_NOISES + HELDOUT_NOISES}[args.split]
+    noises = tuple(args.noises.split(","))
+    known = TUNE_NOISES + HELDOUT_NOISES
+    if not set(noises) <= set(known):
+        ap.error(f"--noises: choose from {', '.join(known)}")
+    cpus = sorted(os.sched_getaffinity(0))
+    os.sched_setaffinity(0, {cpus[-1]})  # one core
     t0 = time.perf_counter()
     cases = build_cases(voices, noises, args.snr_db)
     base = SpeechPipeline.from_config()

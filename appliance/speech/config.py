@@ -124,6 +124,8 @@ def parse_speech_config(table: Any, source: str | None = None) -> SpeechConfig:
         garbage_weight=psec.number("garbage_weight", dp.garbage_weight, min_value=0.0,
                                    max_value=1.0),
         filler_prob=psec.number("filler_prob", dp.filler_prob, min_value=1e-20, max_value=0.5),
+        wake_threshold=psec.number("wake_threshold", dp.wake_threshold, min_value=0.0,
+                                   max_value=1.0),
     )
     psec.reject_unknown()
 

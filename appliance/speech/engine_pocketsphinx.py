@@ -1,6 +1,12 @@
 """PocketSphinx engine: the PyPI wheel's en-us acoustic model and dictionary with a JSGF
 grammar generated from the intents. Needs no download, so it is the default on a fresh machine.
 
+The grammar decoder will happily insert the wake word into speech that lacks it ("sit down"
+came out as "robot sit down", word posterior 1.0), so the wake word is verified by a second
+decoder running alongside: PocketSphinx keyword spotting, which scores the wake word against
+a phone loop (a likelihood ratio, unlike the grammar's posteriors). On the tuning voices a
+threshold of 1e-20 kept 47 of 52 wake words and accepted none of 24 commands said without it.
+
 Beams are far narrower than PocketSphinx's large-vocabulary defaults: with a grammar of a few
 dozen words the wide defaults only cost CPU (RTF 0.8 measured), not accuracy.
 """
@@ -45,17 +51,42 @@ class PocketsphinxRecognizer:
         self.grammar = jsgf_grammar(restricted, settings.garbage_weight)
         self._decoder.add_jsgf_string("commands", self.grammar)
         self._decoder.activate_search("commands")
+        self._spotter = None
+        if settings.wake_threshold > 0:
+            self._spotter = pocketsphinx.Decoder(pocketsphinx.Config(
+                hmm=os.path.join(model, "en-us", "en-us"),
+                dict=os.path.join(model, "en-us", "cmudict-en-us.dict"), lm=None,
+                loglevel="FATAL", keyphrase=restricted.wake_word,
+                kws_threshold=settings.wake_threshold,
+            ))
         self._in_utt = False
+        self._initial_cmn = self._decoder.get_cmn()
+
+    def reset(self) -> None:
+        """Forget the channel estimate (cepstral mean) learnt from earlier audio, so that
+        unrelated files are decoded independently of their order."""
+        if self._in_utt:
+            self._decoder.end_utt()
+            if self._spotter is not None:
+                self._spotter.end_utt()
+            self._in_utt = False
+        self._decoder.set_cmn(self._initial_cmn)
+        if self._spotter is not None:
+            self._spotter.set_cmn(self._initial_cmn)
 
     def start(self) -> None:
         if self._in_utt:
             self._decoder.end_utt()
         self._decoder.start_utt()
+        if self._spotter is not None:
+            self._spotter.start_utt()
         self._in_utt = True
 
     def feed(self, frame: np.ndarray) -> None:
-        self._decoder.process_raw(np.ascontiguousarray(frame, dtype="<i2").tobytes(), False,
-                                  False)
+        raw = np.ascontiguousarray(frame, dtype="<i2").tobytes()
+        self._decoder.process_raw(raw, False, False)
+        if self._spotter is not None:
+            self._spotter.process_raw(raw, False, False)
 
     def partial(self) -> list[str]:
         hyp = self._decoder.hyp()
@@ -64,13 +95,21 @@ class PocketsphinxRecognizer:
     def finish(self) -> Transcript:
         self._decoder.end_utt()
         self._in_utt = False
+        wake_verified = True
+        if self._spotter is not None:
+            self._spotter.end_utt()
+            wake_verified = self._spotter.hyp() is not None
         if self._decoder.hyp() is None:
             return Transcript(())
+        wake = set(self.vocab.wake_word.split())
         words = []
         for seg in self._decoder.seg():
             text = _ALT_PRON.sub("", seg.word)
             if text.startswith(("<", "[", "+")):
                 continue  # silence and noise fillers
-            words.append(Word(text, float(min(max(seg.prob, 0.0), 1.0)),
+            confidence = float(min(max(seg.prob, 0.0), 1.0))
+            if text in wake and not wake_verified:
+                confidence = 0.0  # the spotter did not hear it: the gate refuses
+            words.append(Word(text, confidence,
                               seg.start_frame / FRAME_RATE_HZ, seg.end_frame / FRAME_RATE_HZ))
         return Transcript(tuple(words))

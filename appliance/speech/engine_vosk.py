@@ -58,6 +58,9 @@ class VoskRecognizer:
         rec.SetWords(True)
         return rec
 
+    def reset(self) -> None:
+        self._rec = self._new_recognizer()
+
     def start(self) -> None:
         self._rec.Reset()
         self._partial: list[str] = []

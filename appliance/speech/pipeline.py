@@ -134,6 +134,7 @@ class SpeechPipeline:
         self.level_gate = NoiseFloorGate(self.config.endpoint.noise_floor_window_s,
                                          self.config.endpoint.noise_floor_margin_db)
         self.gate.reset()
+        self.recognizer.reset()
         self._frames_in = 0
         self._processing_s = 0.0
         self._utterances = 0

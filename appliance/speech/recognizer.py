@@ -38,6 +38,8 @@ class Transcript:
 class Recognizer(Protocol):
     engine: str
 
+    def reset(self) -> None: ...
+
     def start(self) -> None: ...
 
     def feed(self, frame: np.ndarray) -> None: ...
@@ -57,6 +59,7 @@ class PocketsphinxSettings:
     word_beam: float = 1e-20
     garbage_weight: float = 1e-2
     filler_prob: float = 1e-8
+    wake_threshold: float = 1e-20  # keyword-spotting threshold verifying the wake word; 0: off
 
 
 def create_recognizer(
