@@ -39,6 +39,16 @@ NAME=exovoice-$VERSION-arm64
 START_S=$(date +%s)
 
 log() { printf '[image +%4ss] %s\n' "$(( $(date +%s) - START_S ))" "$*"; }
+# mmdebstrap unmounts /proc, /sys and /dev of the chroot when it is done, but a busy mount is
+# left behind with a warning, and mkfs.ext4 -d would then copy the host's /sys into the image.
+unmount_below() {
+    local m
+    [ -d "$1" ] || return 0
+    for m in $(findmnt -rn -o TARGET | grep "^$1/" | sort -r); do
+        umount "$m" 2>/dev/null || umount -l "$m"
+    done
+    if findmnt -rn -o TARGET | grep -q "^$1/"; then die "cannot unmount below $1"; fi
+}
 die() { printf 'image: error: %s\n' "$*" >&2; exit 1; }
 
 [ "$(id -u)" = 0 ] || die "needs root (mmdebstrap --mode=root, chroot, binfmt_misc)"
@@ -55,9 +65,19 @@ fi
 "$IMAGE_SRC/binfmt-aarch64.sh"
 
 ROOT=$WORK/rootfs
-rm -rf "$WORK"
+# REUSE_ROOTFS=1: keep a finished root file system from an earlier run and only assemble the
+# image again (for iterating on the partitioning; a release build starts from scratch).
+REUSE=0
+if [ "${REUSE_ROOTFS:-0}" = 1 ] && [ -e "$ROOT/opt/exovoice/.built" ]; then
+    REUSE=1
+    log "REUSE_ROOTFS=1: assembling from the existing $ROOT"
+else
+    unmount_below "$ROOT"
+    rm -rf "$WORK"
+fi
 mkdir -p "$WORK/render" "$WORK/wheel" "$DIST"
 
+if [ "$REUSE" = 0 ]; then
 # One snapshot of the config (and its trajectory profiles) for the whole build: what is
 # validated here is exactly what goes onto the boot partition, even if the checkout changes
 # during the build.
@@ -102,16 +122,21 @@ mmdebstrap --mode=root --architectures=arm64 --variant=minbase \
 # partition each time, and systemd's first-boot units every time): fix one per image.
 systemd-machine-id-setup --root="$ROOT" >/dev/null
 [ -s "$ROOT/etc/machine-id" ] || die "could not set /etc/machine-id"
+fi
+unmount_below "$ROOT"
 log "root file system ready: $(du -sm --exclude=./boot/firmware "$ROOT" | cut -f1) MiB"
 
 # --- partitions -----------------------------------------------------------------------------
 BOOTFS=$WORK/bootfs
 LOGFS=$WORK/logfs
-mv "$ROOT/boot/firmware" "$BOOTFS" && mkdir -m 0755 "$ROOT/boot/firmware"
-mv "$ROOT/var/log" "$LOGFS" && mkdir -m 0755 "$ROOT/var/log"
+if [ ! -d "$BOOTFS" ]; then  # (already moved out when REUSE_ROOTFS=1)
+    mv "$ROOT/boot/firmware" "$BOOTFS" && mkdir -m 0755 "$ROOT/boot/firmware"
+    mv "$ROOT/var/log" "$LOGFS" && mkdir -m 0755 "$ROOT/var/log"
+fi
 
 ROOT_MIB=$(( $(du -sm "$ROOT" | cut -f1) * 115 / 100 + 160 ))
 log "file systems: boot ${BOOT_MIB} MiB FAT32, root ${ROOT_MIB} MiB ext4 (read-only), log ${LOG_MIB} MiB ext4"
+rm -f "$WORK"/*.part
 mkfs.vfat -F 32 -n EXOBOOT -C "$WORK/boot.part" $(( BOOT_MIB * 1024 )) >/dev/null
 mcopy -s -p -m -i "$WORK/boot.part" "$BOOTFS"/* ::/
 E2OPTS=(-q -t ext4 -E "root_owner=0:0")
