@@ -41,3 +41,22 @@ def test_relative_paths_resolve_next_to_the_config(tmp_path):
                               str(tmp_path / "exovoice.toml"))
     assert cfg.intents_path == tmp_path / "my_intents.yaml"
     assert cfg.models_dir == tmp_path / "models"
+
+
+def test_malformed_intents_file_is_one_line_naming_the_line(tmp_path):
+    import subprocess
+    import sys
+
+    import numpy as np
+
+    from appliance.speech.capture import write_wav
+
+    (tmp_path / "intents.yaml").write_text("---\ntype: intent\nname: stop\nutterances:\n"
+                                           "  - stop\n  - [broken\n")
+    (tmp_path / "exovoice.toml").write_text('[speech]\nintents_path = "intents.yaml"\n')
+    write_wav(tmp_path / "a.wav", np.zeros(1600, np.int16))
+    r = subprocess.run([sys.executable, "-m", "appliance.cli", "transcribe", "--config",
+                        str(tmp_path / "exovoice.toml"), str(tmp_path / "a.wav")],
+                       capture_output=True, text=True)
+    assert r.returncode == 2 and "Traceback" not in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1 and "line" in r.stderr
