@@ -63,7 +63,7 @@ pid=$(systemctl show -p MainPID --value exovoice-motion.service)
 if [ "$pid" != 0 ]; then
     echo "PROBE motion_sched $(chrt -p "$pid" | head -2 | tr '\n' ' ')"
     echo "PROBE motion_affinity $(taskset -cp "$pid" | sed 's/.*: //')"
-    echo "PROBE motion_user $(ps -o user= -p "$pid")"
+    echo "PROBE motion_user $(stat -c %U /proc/"$pid")"
     grep -E '^Cap(Eff|Amb)' /proc/"$pid"/status | tr '\n' ' ' | sed 's/^/PROBE motion_caps /'; echo
 fi
 echo "PROBE root_mount $(findmnt -n -o OPTIONS /)"
@@ -188,11 +188,6 @@ def first(b: Boot, key: str) -> str:
     return (b.probe.get(key) or [""])[0]
 
 
-def journal(b: Boot, unit: str) -> list[str]:
-    return [line for line in b.journal if f" {unit}[" in line or f" {unit}:" in line
-            or f"{unit}.service" in line]
-
-
 def check_good_boot(b: Boot, r: Results) -> None:
     r.check("EXOVOICE-PROBE-END" in b.log, "probe ran to the end and the guest powered off")
     r.check(first(b, "multi_user") == "active", "systemd reached multi-user.target")
@@ -212,10 +207,16 @@ def check_good_boot(b: Boot, r: Results) -> None:
             f"NRestarts={voice.get('restarts')}")
     links = " ".join(b.probe.get("link", []))
     r.check("can0" not in links, "no CAN interface present in the VM", links)
-    mj = " ".join(journal(b, "exovoice")).lower()
-    r.check("can0" in mj, "motion process reports that it waits for can0")
-    r.check(any(w in mj for w in ("microphone", "headset", "audio device", "input device")),
-            "voice process reports that it waits for a microphone")
+    exited = " ".join(x for x in b.journal if "Main process exited" in x)
+    mj = " ".join(x for x in b.journal if "exovoice-motion[" in x).lower()
+    r.check("can0" in mj and "exovoice-motion.service" not in exited,
+            "motion process waits for can0 (says so, never exits)",
+            "exited" if "exovoice-motion.service" in exited else "")
+    vj = " ".join(x for x in b.journal if "exovoice-voice[" in x).lower()
+    r.check(any(w in vj for w in ("microphone", "headset", "audio device", "input device"))
+            and "exovoice-voice.service" not in exited,
+            "voice process waits for a microphone (says so, never exits)",
+            "exited" if "exovoice-voice.service" in exited else "")
     sched = first(b, "motion_sched")
     r.check("SCHED_FIFO" in sched, "motion process runs SCHED_FIFO", sched)
     r.check(first(b, "motion_affinity") == "3", "motion process pinned to CPU 3",
@@ -250,7 +251,7 @@ def main(argv: list[str]) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("image", type=Path, help="dist/exovoice-<version>-arm64.img.xz (or .img)")
     ap.add_argument("--work", type=Path, default=REPO / "build/image-test")
-    ap.add_argument("--settle", type=int, default=45,
+    ap.add_argument("--settle", type=int, default=120,
                     help="seconds the services run before they are inspected")
     ap.add_argument("--timeout", type=float, default=1200.0, help="per boot, seconds")
     args = ap.parse_args(argv)
