@@ -110,10 +110,11 @@ def jsgf_grammar(vocab: CommandVocabulary, garbage_weight: float) -> str:
         "#JSGF V1.0;",
         "grammar exovoice;",
     ]
-    # The wake word is optional in the grammar on purpose: if the decoder had to output it,
-    # "walk forward" said to someone else would come out as "robot walk forward". Letting
-    # the acoustics decide whether it was said, and gating afterwards, keeps that out.
-    command = f"[{vocab.wake_word}] [<filler>] <command> [<filler>] [<filler>]"
+    # The wake word is mandatory in a command: made optional, the decoder dropped it from 8
+    # of 36 clean commands. That makes the decoder insert it into commands said without it
+    # ("walk forward" -> "robot walk forward"), which the wake word spotter of the
+    # PocketSphinx engine then vetoes.
+    command = f"[<filler>] {vocab.wake_word} [<filler>] <command> [<filler>] [<filler>]"
     wake_only = f"{vocab.wake_word} [<filler>]"
     if vocab.garbage and garbage_weight > 0:
         lines += [

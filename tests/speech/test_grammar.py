@@ -43,7 +43,7 @@ def test_vosk_grammar_has_unk_and_is_json():
 
 def test_jsgf_without_garbage():
     g = jsgf_grammar(CommandVocabulary.from_intents(INTENTS, "robot"), 0.0)
-    assert "<garbage>" not in g and "public <utterance> = [robot]" in g
+    assert "<garbage>" not in g and "public <utterance> = [<filler>] robot" in g
 
 
 def test_empty_intents_refused():
