@@ -24,7 +24,7 @@ RESULTS_ENV = "EXOVOICE_HIL_RESULTS"  # path of the JSON-lines results file (ins
 INSIDE_DIR = "hil/inside"
 PROJECT_DIR = Path(__file__).resolve().parents[1]
 # Whole-suite budget inside the VM (CI has 90 min for everything; HIL aims at ~10 min).
-SUITE_TIMEOUT_S = 1200.0
+SUITE_TIMEOUT_S = 1800.0
 
 _unavailable_reason: list[str] = []
 
@@ -156,7 +156,7 @@ def run_suite_in_vm(selected: Sequence[str], job_dir: Path, log_path: Path) -> S
     results = job_dir / "results.jsonl"
     results.unlink(missing_ok=True)
     argv = [
-        sys.executable, "-m", "pytest", "-p", "no:cacheprovider", "-q", "-rfEs",
+        sys.executable, "-m", "pytest", "-p", "no:cacheprovider", "-v", "-rfEs",
         "-o", "addopts=", "--rootdir", str(PROJECT_DIR), *selected,
     ]  # fmt: skip
     vm = prepare()

@@ -130,3 +130,41 @@ def test_results_fold_phases_into_one_outcome() -> None:
     assert "boom" in got["b"].detail and "leak" in got["d"].detail
     assert got["c"].detail == "no sim"
     assert got["a"].duration_s == pytest.approx(1.5)
+
+
+def test_candump_log_lines_are_decoded() -> None:
+    from hil.inside.wire import parse_candump_log
+
+    text = (
+        "(1797073386.803825) vcan0 03B#0000000002\n"
+        "(1797073386.815430) vcan1 048#5503FF7F80\n"
+        "(1797073386.815500) vcan1 00000032#000000000000\n"
+        "garbage line\n"
+        "(1797073386.9) vcan1 047#\n"
+    )
+    frames = parse_candump_log(text)
+    assert [(f.can_id, f.extended) for f in frames] == [
+        (59, False), (72, False), (50, True), (71, False),
+    ]  # fmt: skip
+    assert frames[1].int8s == (0x55, 3, -1, 127, -128)
+    assert frames[3].data == b""
+    assert frames[0].t_s == pytest.approx(1797073386.803825)
+
+
+def test_vm_config_changes_only_the_named_lines() -> None:
+    import tomllib
+
+    from hil.inside.appconfig import SHIPPED_CONFIG, patched_config_text
+
+    shipped = SHIPPED_CONFIG.read_text()
+    patched = patched_config_text(shipped, {"can.channel": "vcan3", "gpio.enabled": False,
+                                            "runtime.socket_path": '/tmp/a "b"/s.sock'})
+    a, b = tomllib.loads(shipped), tomllib.loads(patched)
+    assert b["can"]["channel"] == "vcan3" and b["gpio"]["enabled"] is False
+    assert b["runtime"]["socket_path"] == '/tmp/a "b"/s.sock'
+    b["can"]["channel"], b["gpio"]["enabled"] = a["can"]["channel"], a["gpio"]["enabled"]
+    b["runtime"]["socket_path"] = a["runtime"]["socket_path"]
+    assert a == b  # nothing else changed
+    assert len(patched.splitlines()) == len(shipped.splitlines())
+    with pytest.raises(KeyError, match="no_such_key"):
+        patched_config_text(shipped, {"can.no_such_key": 1})

@@ -46,13 +46,30 @@ class VmError(RuntimeError):
     """The VM ran but did not report an exit code (kernel panic, timeout, init failure)."""
 
 
+CLOCKS = ("virtual", "host")
+
+
 @dataclass(frozen=True)
 class VmSettings:
-    """Size of the guest. Two vCPUs match the CI machine's two cores (MTTCG uses both)."""
+    """Size and clock of the guest.
+
+    ``clock="virtual"`` (the default under software emulation) runs QEMU with
+    ``-icount shift=0,sleep=off``: guest time advances by one nanosecond per executed
+    instruction (a single 1 GHz, one-instruction-per-cycle CPU) and jumps ahead when the
+    guest is idle. Why: with the host clock, a busy build machine deschedules QEMU for 100 ms
+    and more, which the guest sees as time passing, so a 100 Hz loop misses its feedback
+    deadline for reasons that have nothing to do with the code under test. In virtual time
+    the loops' timing depends only on the instructions they execute: deterministic, and with
+    Python about 3x slower than on the host instead of ~15x. The price: each host I/O (a 9p
+    file read) costs up to the next timer deadline of guest time, so cold process starts
+    look slow inside; use generous start timeouts. ``clock="host"`` uses multi-threaded TCG
+    on ``cpus`` vCPUs in real time (and KVM when usable).
+    """
 
     memory_mib: int = 2048
     cpus: int = 2
     timeout_s: float = 900.0
+    clock: str = "virtual"
 
     def __post_init__(self) -> None:
         if not 256 <= self.memory_mib <= 16384:
@@ -61,6 +78,8 @@ class VmSettings:
             raise ValueError(f"cpus {self.cpus} outside 1..8")
         if self.timeout_s <= 0:
             raise ValueError("timeout_s must be positive")
+        if self.clock not in CLOCKS:
+            raise ValueError(f"clock must be one of {CLOCKS}")
 
 
 @dataclass(frozen=True)
@@ -95,13 +114,24 @@ def prepare(cache_dir: Path = DEFAULT_CACHE_DIR) -> PreparedVm:
 
 
 def qemu_argv(vm: PreparedVm, job_dir: Path, settings: VmSettings) -> list[str]:
+    cpus = settings.cpus
     if vm.use_kvm:
         accel = ["-accel", "kvm", "-cpu", "host"]
+    elif settings.clock == "virtual":
+        # icount needs single-threaded TCG; a second vCPU would only share the same clock.
+        cpus = 1
+        accel = ["-accel", "tcg", "-icount", "shift=0,sleep=off,align=off", "-cpu", "max"]
     else:
         # -cpu max: the venv's numpy needs x86-64-v2 or newer, which the default qemu64 lacks.
         accel = ["-accel", "tcg,thread=multi", "-cpu", "max"]
+    # With the virtual clock an idle guest jumps to its next timer deadline, and a guest
+    # waiting for a host I/O (a 9p read) is idle: without a periodic tick that deadline can
+    # be a test's 30 s timeout, which would then expire at once. nohz=off keeps the 4 ms tick,
+    # so no wait for I/O can cost more than 4 ms of guest time.
+    tick = ["nohz=off"] if settings.clock == "virtual" and not vm.use_kvm else []
     cmdline = " ".join(
         [
+            *tick,
             "console=ttyS0",
             "quiet",
             "loglevel=3",
@@ -121,7 +151,7 @@ def qemu_argv(vm: PreparedVm, job_dir: Path, settings: VmSettings) -> list[str]:
         "-no-reboot",
         *accel,
         "-m", str(settings.memory_mib),
-        "-smp", str(settings.cpus),
+        "-smp", str(cpus),
         "-kernel", str(boot_image),
         "-initrd", str(vm.initramfs),
         "-append", cmdline,
@@ -252,6 +282,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     run.add_argument("--timeout-s", type=float, default=VmSettings.timeout_s)
     run.add_argument("--memory-mib", type=int, default=VmSettings.memory_mib)
     run.add_argument("--cpus", type=int, default=VmSettings.cpus)
+    run.add_argument("--clock", choices=CLOCKS, default=VmSettings.clock,
+                     help="virtual: instruction-counted guest time (default); host: real time")
     run.add_argument("--job-dir", type=Path, default=None, help="writable share (default: temp)")
     run.add_argument("command", nargs=argparse.REMAINDER, help="-- CMD ARGS...")
     args = parser.parse_args(argv)
@@ -269,7 +301,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     command = args.command[1:] if args.command[:1] == ["--"] else args.command
     if not command:
         parser.error("run needs a command after --")
-    settings = VmSettings(args.memory_mib, args.cpus, args.timeout_s)
+    settings = VmSettings(args.memory_mib, args.cpus, args.timeout_s, args.clock)
     temp = args.job_dir is None
     job_dir = args.job_dir or Path(tempfile.mkdtemp(prefix="exovoice-hil-"))
     try:

@@ -19,7 +19,8 @@ from typing import Any
 
 from hil.suite import PROJECT_DIR
 
-START_TIMEOUT_S = 90.0  # a cold Python start with numpy under TCG on a loaded host
+# A cold Python start with numpy in the VM: every 9p file read costs guest time (docs/hil.md).
+START_TIMEOUT_S = 600.0
 STOP_TIMEOUT_S = 20.0
 
 
@@ -27,16 +28,22 @@ class ExovoiceProcess:
     """One running ``exovoice`` subcommand with its log."""
 
     def __init__(self, name: str, args: Sequence[str], log_path: Path,
-                 env: dict[str, str] | None = None) -> None:
+                 env: dict[str, str] | None = None, *, python_args: bool = False) -> None:
         self.name = name
         self.args = list(args)
         self.log_path = log_path
         self._log = log_path.open("ab")
+        argv = [sys.executable, *args] if python_args else [
+            sys.executable, "-m", "appliance.cli", *args]
         self.proc = subprocess.Popen(
-            [sys.executable, "-m", "appliance.cli", "-v", *args],
-            cwd=PROJECT_DIR, stdout=self._log, stderr=subprocess.STDOUT,
+            argv, cwd=PROJECT_DIR, stdout=self._log, stderr=subprocess.STDOUT,
             env=dict(os.environ, **(env or {})),
         )  # fmt: skip
+
+    @classmethod
+    def python(cls, name: str, args: Sequence[str], log_path: Path) -> ExovoiceProcess:
+        """A plain ``python ARGS`` helper process (e.g. a heartbeat stand-in)."""
+        return cls(name, args, log_path, python_args=True)
 
     @property
     def pid(self) -> int:
@@ -46,7 +53,8 @@ class ExovoiceProcess:
         return self.proc.poll() is None
 
     def log_text(self) -> str:
-        self._log.flush()
+        if not self._log.closed:
+            self._log.flush()
         return self.log_path.read_text(errors="replace")
 
     def describe(self) -> str:
@@ -61,6 +69,7 @@ class ExovoiceProcess:
         """SIGKILL: the process gets no chance to clean up (a crash, an OOM kill)."""
         self.signal(signal.SIGKILL)
         self.proc.wait(timeout=STOP_TIMEOUT_S)
+        self._log.close()
 
     def stop(self) -> int:
         """SIGTERM (what systemd sends), then SIGKILL if it does not exit."""
@@ -70,7 +79,8 @@ class ExovoiceProcess:
         except subprocess.TimeoutExpired:
             self.proc.kill()
             self.proc.wait()
-        self._log.close()
+        if not self._log.closed:
+            self._log.close()
         return int(self.proc.returncode)
 
 

@@ -60,22 +60,59 @@ def parse_candump_log(text: str) -> list[WireFrame]:
 
 
 class Candump:
-    """``candump -L CHANNEL`` running in the background, logging to a file."""
+    """``candump -L CHANNEL`` running in the background, logging to a file.
+
+    ``frames()`` parses only what was appended since the last call: the tests poll it while
+    100 Hz traffic accumulates, and re-reading the whole log each time would cost the VM's
+    single CPU more than the processes under test.
+    """
 
     def __init__(self, channel: str, log_path: Path) -> None:
         self.channel = channel
         self.log_path = log_path
         self._fh = log_path.open("w")
+        self._frames: list[WireFrame] = []
+        self._offset = 0
+        self._partial = b""
+        self._stopped = False
+        self._start()
+
+    def _start(self) -> None:
         self._proc = subprocess.Popen(
-            ["candump", "-L", channel], stdout=self._fh, stderr=subprocess.STDOUT
+            ["candump", "-L", self.channel], stdout=self._fh, stderr=subprocess.STDOUT
         )
         time.sleep(0.2)  # let it bind before anything is sent
 
+    def restart(self) -> None:
+        """candump exits when its interface goes down ("Network is down"): start it again."""
+        if self._proc.poll() is None:
+            return
+        self._start()
+
     def frames(self) -> list[WireFrame]:
-        self._fh.flush()
-        return parse_candump_log(self.log_path.read_text())
+        """Every frame captured so far (the same list object grows; do not modify it).
+
+        Fails if candump has died: a silent capture would make "no bad frame seen" vacuous.
+        """
+        if not self._stopped and self._proc.poll() is not None:
+            raise AssertionError(f"candump on {self.channel} exited ({self._proc.returncode}):"
+                                 f" {self.log_path.read_text(errors='replace')[-300:]}")
+        with self.log_path.open("rb") as fh:
+            fh.seek(self._offset)
+            chunk = fh.read()
+        self._offset += len(chunk)
+        data = self._partial + chunk
+        cut = data.rfind(b"\n") + 1
+        self._partial = data[cut:]
+        if cut:
+            self._frames.extend(parse_candump_log(data[:cut].decode(errors="replace")))
+        return self._frames
+
+    def count(self) -> int:
+        return len(self.frames())
 
     def stop(self) -> list[WireFrame]:
+        self._stopped = True
         if self._proc.poll() is None:
             self._proc.send_signal(signal.SIGINT)
             try:
@@ -84,7 +121,7 @@ class Candump:
                 self._proc.kill()
                 self._proc.wait()
         self._fh.close()
-        return parse_candump_log(self.log_path.read_text())
+        return self.frames()
 
 
 @contextlib.contextmanager
