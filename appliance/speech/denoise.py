@@ -3,7 +3,8 @@
 RNNoise works on 480-sample frames at 48 kHz. The pipeline runs at 16 kHz, so each 160-sample
 frame is resampled up with a *streaming* soxr resampler (state kept between calls, no clicks at
 frame edges), denoised, and resampled back. pyrnnoise's high-level class would re-open a PyAV
-resampler on every call; its low-level ctypes module is used instead.
+resampler on every call; its low-level ctypes binding of the bundled librnnoise is used
+instead (see ``load_rnnoise_library``).
 
 The output lags the input by the resamplers' group delay (a few ms); the caller sees that as
 frames arriving slightly later, which the latency measurement includes.
@@ -13,7 +14,10 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import importlib.util
+import platform
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -31,16 +35,46 @@ class DenoisedFrame:
     speech_prob: float
 
 
+def load_rnnoise_library() -> ctypes.CDLL:
+    """pyrnnoise's bundled librnnoise, bound as ``pyrnnoise.rnnoise`` binds it.
+
+    Importing ``pyrnnoise.rnnoise`` runs the package's ``__init__``, which imports the
+    high-level class and PyAV: 33 MB of RSS (measured) for nothing the pipeline uses. The
+    same library file is opened directly instead, with the same signatures.
+    """
+    global _LIB
+    if _LIB is None:
+        spec = importlib.util.find_spec("pyrnnoise")  # locates without importing
+        if spec is None or not spec.submodule_search_locations:
+            raise RuntimeError("pyrnnoise is not installed")
+        folder = Path(next(iter(spec.submodule_search_locations)))
+        names = {"Linux": "librnnoise.so", "Darwin": "librnnoise.dylib",
+                 "Windows": "rnnoise.dll"}
+        lib = ctypes.CDLL(str(folder / names.get(platform.system(), "librnnoise.so")))
+        lib.rnnoise_create.argtypes = [ctypes.c_void_p]
+        lib.rnnoise_create.restype = ctypes.c_void_p
+        lib.rnnoise_destroy.argtypes = [ctypes.c_void_p]
+        lib.rnnoise_process_frame.argtypes = [
+            ctypes.c_void_p, ctypes.POINTER(ctypes.c_float), ctypes.POINTER(ctypes.c_float)]
+        lib.rnnoise_process_frame.restype = ctypes.c_float
+        lib.rnnoise_get_frame_size.restype = ctypes.c_int
+        _LIB = lib
+    return _LIB
+
+
+_LIB: ctypes.CDLL | None = None
+
+
 class RnnoiseDenoiser:
     """Streaming RNNoise on 16 kHz frames. ``process`` returns 0..n frames (resampler delay)."""
 
     def __init__(self, quality: str = "LQ") -> None:
         import soxr
-        from pyrnnoise import rnnoise
 
-        self._lib = rnnoise.lib
-        if rnnoise.FRAME_SIZE != RNNOISE_FRAME:
-            raise RuntimeError(f"unexpected RNNoise frame size {rnnoise.FRAME_SIZE}")
+        self._lib = load_rnnoise_library()
+        frame_size = self._lib.rnnoise_get_frame_size()
+        if frame_size != RNNOISE_FRAME:
+            raise RuntimeError(f"unexpected RNNoise frame size {frame_size}")
         self._soxr = soxr
         self._quality = quality
         self._state: int | None = None

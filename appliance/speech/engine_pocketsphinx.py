@@ -16,6 +16,7 @@ from __future__ import annotations
 import logging
 import os
 import re
+import tempfile
 
 import numpy as np
 
@@ -27,6 +28,17 @@ FRAME_RATE_HZ = 100  # PocketSphinx feature frames per second
 _ALT_PRON = re.compile(r"\(\d+\)$")
 
 
+def dictionary_entries(path: str, words: set[str]) -> list[tuple[str, str]]:
+    """(word, pronunciation) lines of a CMUdict-format file for ``words``, alternates too."""
+    out = []
+    with open(path, encoding="utf-8") as fh:
+        for line in fh:
+            head, _, pron = line.strip().partition(" ")
+            if _ALT_PRON.sub("", head) in words and pron:
+                out.append((head, pron.strip()))
+    return out
+
+
 class PocketsphinxRecognizer:
     engine = "pocketsphinx"
 
@@ -34,15 +46,20 @@ class PocketsphinxRecognizer:
         import pocketsphinx
 
         model = pocketsphinx.get_model_path()
+        entries = dictionary_entries(os.path.join(model, "en-us", "cmudict-en-us.dict"),
+                                     vocab.words)
+        restricted = vocab.restrict({_ALT_PRON.sub("", w) for w, _ in entries})
+        # A dictionary of just these words: the full CMUdict costs each decoder ~10 MB.
+        self._dict_dir = tempfile.TemporaryDirectory(prefix="exovoice-dict-")
+        dict_path = os.path.join(self._dict_dir.name, "commands.dict")
+        with open(dict_path, "w", encoding="utf-8") as fh:
+            fh.writelines(f"{w} {pron}\n" for w, pron in entries)
         config = pocketsphinx.Config(
-            hmm=os.path.join(model, "en-us", "en-us"),
-            dict=os.path.join(model, "en-us", "cmudict-en-us.dict"),
+            hmm=os.path.join(model, "en-us", "en-us"), dict=dict_path,
             lm=None, loglevel="FATAL", beam=settings.beam, pbeam=settings.beam,
             wbeam=settings.word_beam, fillprob=settings.filler_prob,
         )
         self._decoder = pocketsphinx.Decoder(config)
-        known = [w for w in vocab.words if self._decoder.lookup_word(w) is not None]
-        restricted = vocab.restrict(known)
         dropped = set(vocab.phrases) - set(restricted.phrases)
         if dropped:
             log.warning("phrases not in the PocketSphinx dictionary, not recognisable: %s",
@@ -55,8 +72,7 @@ class PocketsphinxRecognizer:
         if settings.wake_threshold > 0:
             self._spotter = pocketsphinx.Decoder(pocketsphinx.Config(
                 hmm=os.path.join(model, "en-us", "en-us"),
-                dict=os.path.join(model, "en-us", "cmudict-en-us.dict"), lm=None,
-                loglevel="FATAL", keyphrase=restricted.wake_word,
+                dict=dict_path, lm=None, loglevel="FATAL", keyphrase=restricted.wake_word,
                 kws_threshold=settings.wake_threshold,
             ))
         self._in_utt = False
