@@ -78,10 +78,10 @@ def test_newc_archive_is_read_by_real_cpio(tmp_path: Path) -> None:
 def test_static_elf_detection() -> None:
     assert not is_static_elf(Path(os.path.realpath(sys.executable)))
     busybox = Path("/bin/busybox")
-    if busybox.is_file() and "static" in subprocess.run(
-        ["file", "-L", str(busybox)], capture_output=True, text=True, check=False
-    ).stdout:
-        assert is_static_elf(busybox.resolve())
+    if busybox.is_file() and shutil.which("file"):
+        described = subprocess.run(["file", "-L", str(busybox)], capture_output=True,
+                                   text=True, check=False).stdout  # fmt: skip
+        assert is_static_elf(busybox.resolve()) == ("statically linked" in described)
     assert not is_static_elf(Path(__file__))
 
 
