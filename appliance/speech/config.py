@@ -25,7 +25,7 @@ class DenoiseConfig:
     #: uses RNNoise's speech probability either way.
     enabled: bool = True
     #: Restart RNNoise when the background level jumps (quiet room -> fan), see denoise docs.
-    reset_on_noise_change: bool = True
+    reset_on_noise_change: bool = False
     noise_change_db: float = 10.0
 
 
