@@ -143,6 +143,8 @@ def test_restart_while_standing_holds_standing(tmp_path: Path) -> None:
 
 
 def test_run_log_records_ticks_and_events_and_plots(rig: Rig, tmp_path: Path) -> None:
+    # some ticks in sit first: on a loaded host the loop may start only as "stand" arrives
+    rig.wait_for(lambda: rig.process.stats.ticks >= 20, 5.0, "loop running")
     _stand_up(rig)
     # On disk without closing (flushed every second; allow for a loaded test host's fsync).
     rig.wait_for(lambda: "accepted" in {k for _, k, _ in read_run_log([rig.run_log_path]).events},
