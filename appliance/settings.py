@@ -34,6 +34,8 @@ def load_toml(path: str | Path) -> dict[str, Any]:
         raise ConfigError("(file)", "file not found", str(p)) from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError("(syntax)", str(exc), str(p)) from None
+    except UnicodeDecodeError as exc:
+        raise ConfigError("(file)", f"not UTF-8 text (byte {exc.start})", str(p)) from None
     except OSError as exc:
         raise ConfigError("(file)", f"cannot read: {exc.strerror}", str(p)) from None
 

@@ -108,3 +108,10 @@ def test_user_profile_file(tmp_path: Path) -> None:
     cfg = load_motion_config(profile=str(mine))
     assert cfg.profile.name == "wearer"
     assert cfg.profile.sit_stand["hip"].sit_angle_deg == 80.0
+
+
+def test_binary_config_file_is_config_error(tmp_path: Path) -> None:
+    bad = tmp_path / "exovoice.toml"
+    bad.write_bytes(b"\xff\xfe[motion]\n")
+    with pytest.raises(ConfigError, match="not UTF-8"):
+        load_motion_config(bad)
