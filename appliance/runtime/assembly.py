@@ -84,6 +84,35 @@ class MotionRuntime:
         self.close()
 
 
+def wait_for_bus(interface: str, channel: str, retry_period_s: float,
+                 notifier: SystemdNotifier | None, should_stop: threading.Event
+                 ) -> can.BusABC | None:
+    """Open the CAN interface, waiting for it if it is not there (yet).
+
+    On the appliance the HAT's interface can be missing at boot (overlay not loaded, link not
+    up) or a USB adapter unplugged. Exiting would make systemd restart the service in a loop;
+    instead the process reports READY with a status line, keeps the watchdog fed and retries.
+    Nothing can move meanwhile: there is no bus to send on. Returns None if asked to stop.
+    """
+    logged = False
+    if notifier is not None:
+        notifier.ready(f"waiting for CAN interface {channel}")
+    while not should_stop.is_set():
+        try:
+            return open_bus(interface, channel)
+        except (OSError, can.CanError) as exc:
+            if not logged:
+                log.warning("CAN interface %s (%s) not available (%s); retrying every %g s, "
+                            "no motion possible meanwhile", channel, interface, exc,
+                            retry_period_s)
+                logged = True
+        if notifier is not None:
+            notifier.watchdog()
+            notifier.status(f"waiting for CAN interface {channel}")
+        should_stop.wait(retry_period_s)
+    return None
+
+
 def build_motion_runtime(config: AppConfig, *, interface: str | None = None,
                          channel: str | None = None, socket_path: Path | None = None,
                          run_log_path: Path | None = None, use_gpio: bool | None = None,

@@ -82,17 +82,26 @@ def cmd_motion(args: argparse.Namespace) -> int:
 
     from appliance.can.h3_driver import StartupError
     from appliance.cli import CommandError
-    from appliance.runtime.assembly import AppConfig, build_motion_runtime
+    from appliance.runtime.assembly import AppConfig, build_motion_runtime, wait_for_bus
     from appliance.runtime.intent_socket import SocketSetupError
     from appliance.runtime.sd_notify import SystemdNotifier
 
     config = AppConfig.load(args.config)
+    notifier = SystemdNotifier()
+    stop_waiting = threading.Event()
+    signal.signal(signal.SIGTERM, lambda *_: stop_waiting.set())
+    signal.signal(signal.SIGINT, lambda *_: stop_waiting.set())
+    bus = wait_for_bus(args.interface or config.can.interface,
+                       args.channel or config.can.channel, config.runtime.bus_retry_period_s,
+                       notifier, stop_waiting)
+    if bus is None:
+        return 0
     try:
         runtime = build_motion_runtime(
             config, interface=args.interface, channel=args.channel,
             socket_path=Path(args.socket) if args.socket else None,
             run_log_path=Path(args.run_log) if args.run_log else None,
-            use_gpio=False if args.no_gpio else None, notifier=SystemdNotifier())
+            use_gpio=False if args.no_gpio else None, notifier=notifier, bus=bus)
     except SocketSetupError as exc:
         raise CommandError(str(exc)) from None
     except (OSError, ImportError) as exc:  # CAN interface missing, no GPIO pin factory
