@@ -90,6 +90,8 @@ def run_demo(out_dir: Path, wav_dir: Path = DEMO_WAV_DIR) -> int:
                                    use_gpio=True)
     voice: subprocess.Popen[str] | None = None
     rows: list[tuple[str, str, str, str]] = []
+    misheard: list[str] = []
+    final_state = ""
     try:
         runtime.start_thread()
         if not runtime.process.wait_started(10.0):
@@ -127,6 +129,10 @@ def run_demo(out_dir: Path, wav_dir: Path = DEMO_WAV_DIR) -> int:
             state = _wait_motion_done(process)
             if state == "walk":
                 time.sleep(WALK_LINGER_S)
+            expected = wav.stem.split("_", 1)[-1]  # 03_walk.wav -> walk
+            if intents != [expected]:
+                misheard.append(f"{wav.name}: expected {expected}, got {intents or 'nothing'}")
+            final_state = state
             rows.append((wav.name, text, ",".join(intents) or "-", f"{outcome} -> {state}"))
             print(f"  {wav.name}: heard {text!r} -> {outcome}; now {state}")
         time.sleep(0.5)
@@ -163,4 +169,13 @@ def run_demo(out_dir: Path, wav_dir: Path = DEMO_WAV_DIR) -> int:
     accepted = sum(1 for r in process.intents if r.accepted)
     print(f"{accepted} of {len(process.intents)} intents accepted; "
           f"{len(rows)} recordings played")
-    return 0 if stats.faults == 0 and accepted == len(process.intents) and accepted else 1
+    # Success: every recording was heard as the command its file names, nothing faulted, and
+    # the session ended seated as scripted. Refusals are part of the script (the first "sit
+    # down" while already sitting is refused on purpose, to show it).
+    for line in misheard:
+        print(f"misheard: {line}")
+    ok = stats.faults == 0 and not misheard and accepted > 0 and final_state == "sit"
+    if not ok:
+        print(f"demo FAILED: faults {stats.faults}, misheard {len(misheard)}, "
+              f"final state {final_state}")
+    return 0 if ok else 1
