@@ -186,16 +186,19 @@ def decode_message(data: bytes, max_bytes: int) -> Message:
 class FreshnessCheck:
     """Refuses stale, future-dated and replayed messages.
 
-    Per source it remembers the newest accepted stamp; a message not newer than that is a
-    replay and is refused. The stamp, not ``seq``, decides: two ``exovoice send`` runs in a
-    row both start at seq 1, but their monotonic stamps differ. ``seq`` is for the log
+    Per source and message type it remembers the newest accepted stamp; a message not newer
+    than that is a replay and is refused. Per type, because one voice process sends
+    heartbeats and intents from two threads: a heartbeat stamped just after an intent can
+    overtake it on the socket, and must not make the intent look replayed. The stamp, not
+    ``seq``, decides: two ``exovoice send`` runs in a row both start at seq 1, but their
+    monotonic stamps differ. ``seq`` is for the log
     (gaps show datagrams the sender could not deliver).
     """
 
     def __init__(self, max_age_s: float, min_confidence: float = 0.0) -> None:
         self.max_age_s = max_age_s
         self.min_confidence = min_confidence
-        self._newest: dict[str, float] = {}
+        self._newest: dict[tuple[str, str], float] = {}
 
     def check(self, message: Message, now_s: float) -> None:
         age = now_s - message.t
@@ -203,7 +206,8 @@ class FreshnessCheck:
             raise MessageRejected("stale", f"{age:.3f} s old > {self.max_age_s:g} s")
         if age < -_FUTURE_TOLERANCE_S:
             raise MessageRejected("future", f"stamped {-age:.3f} s in the future")
-        last_t = self._newest.get(message.source)
+        key = (message.source, message.type)
+        last_t = self._newest.get(key)
         if last_t is not None and message.t <= last_t:
             # Not newer than what this source already sent: a replayed datagram.
             raise MessageRejected("replayed", f"seq {message.seq} from {message.source}")
@@ -211,10 +215,10 @@ class FreshnessCheck:
                 and message.confidence < self.min_confidence):
             raise MessageRejected("low_confidence",
                                   f"{message.confidence:.2f} < {self.min_confidence:.2f}")
-        if len(self._newest) > 64 and message.source not in self._newest:
+        if len(self._newest) > 64 and key not in self._newest:
             # Bounded memory even if a (permitted) sender invents many source names.
             self._newest.pop(next(iter(self._newest)))
-        self._newest[message.source] = message.t
+        self._newest[key] = message.t
 
 
 class RejectionLog:

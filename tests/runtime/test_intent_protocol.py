@@ -159,3 +159,27 @@ def test_rejection_log_counts_every_refusal_but_logs_each_kind_rarely(
     lines = [r.getMessage() for r in caplog.records]
     assert len(lines) == 3, lines
     assert "1000 of this kind since the last report" in lines[2]
+
+
+def test_heartbeat_overtaking_an_intent_does_not_make_it_a_replay() -> None:
+    """The voice process stamps an intent, its heartbeat thread stamps a heartbeat just after,
+    and the heartbeat reaches the socket first: the intent must still be accepted, while a
+    true replay of the intent is refused."""
+    from appliance.runtime.intent_protocol import (
+        FreshnessCheck,
+        MessageRejected,
+        make_control,
+        make_intent,
+    )
+
+    check = FreshnessCheck(max_age_s=1.0)
+    intent = make_intent("stop", 1, "voice", 0.9, t=100.00)
+    heartbeat = make_control("heartbeat", 2, "voice", t=100.01)
+    check.check(heartbeat, 100.02)
+    check.check(intent, 100.02)  # accepted
+    try:
+        check.check(intent, 100.03)
+    except MessageRejected as exc:
+        assert exc.kind == "replayed"
+    else:
+        raise AssertionError("a replayed intent was accepted")
