@@ -134,12 +134,19 @@ def _percentile(values: list[float], q: float) -> float:
     return ordered[min(len(ordered) - 1, round(q * (len(ordered) - 1)))]
 
 
-def _cold_start_s(engine: str) -> tuple[float, float]:
-    """(import + train, train only) in a fresh interpreter: what the voice process pays."""
+def _cold_start_s(engine: str, fitted_file: bool = True) -> tuple[float, float]:
+    """(import + load or train, the load/train part) in a fresh interpreter: what the voice
+    process pays at start. ``fitted_file=False`` forces training (an edited intents file)."""
+    if engine == "builtin":
+        make = ("from appliance.speech.nlu import load_dataset, default_dataset_path;"
+                "from appliance.speech.nlu.builtin import BuiltinIntentParser;"
+                "p=BuiltinIntentParser(load_dataset(default_dataset_path()), 0.5,"
+                f" use_shipped={fitted_file!r});")
+    else:
+        make = ("from appliance.speech.nlu import load_intent_parser;"
+                f"p=load_intent_parser({engine!r});")
     code = (
-        "import time; t0=time.perf_counter();"
-        "from appliance.speech.nlu import load_intent_parser;"
-        f"p=load_intent_parser({engine!r}); t1=time.perf_counter();"
+        "import time; t0=time.perf_counter();" + make + "t1=time.perf_counter();"
         "print(t1-t0, getattr(p,'report',None).train_s if hasattr(p,'report') else p.train_s)"
     )
     env = {**os.environ, "PYTHONPATH": str(REPO)}
@@ -177,15 +184,21 @@ def main() -> int:
     print(f"cpu: {cpu}")
     total_s, train_s = _cold_start_s(args.engine)
     print(
-        f"cold start ({args.engine}, fresh process): import+load+train {total_s * 1e3:.0f} ms, "
-        f"of which training {train_s * 1e3:.1f} ms"
+        f"cold start ({args.engine}, fresh process): import+load {total_s * 1e3:.0f} ms, "
+        f"of which loading the model {train_s * 1e3:.1f} ms"
     )
+    if args.engine == "builtin":
+        total_s, train_s = _cold_start_s(args.engine, fitted_file=False)
+        print(
+            f"cold start training instead (edited intents file): import+train "
+            f"{total_s * 1e3:.0f} ms, of which training {train_s * 1e3:.1f} ms"
+        )
     trains = []
     for _ in range(5):
         t0 = time.perf_counter()
         nlu = load_intent_parser(args.engine, threshold=args.threshold)
         trains.append(time.perf_counter() - t0)
-    print(f"warm load+train (5 runs): median {statistics.median(trains) * 1e3:.1f} ms")
+    print(f"warm load_intent_parser (5 runs): median {statistics.median(trains) * 1e3:.1f} ms")
 
     inputs = [p for ps in HELD_OUT.values() for p in ps] + DISTRACTORS
     latencies = []

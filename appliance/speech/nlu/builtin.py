@@ -25,12 +25,15 @@ Added on top of Snips: ``parse`` applies ``acceptance.AcceptanceRule`` (probabil
 known-word coverage, then a threshold), because Snips returns the arg-max even when it is weak
 and so turns ordinary sentences into commands. ``decide`` is Snips' decision alone.
 
+Training happens only when the shipped fitted-model file (``fitted.py``) was not fitted on
+exactly this dataset, so a normal start imports neither scikit-learn nor SciPy.
 Parsing does not call scikit-learn (its input validation alone costs ~0.5 ms per call): the
 fitted vocabulary, idf weights and coefficients are copied into plain Python structures.
 """
 
 from __future__ import annotations
 
+import logging
 import math
 import time
 import warnings
@@ -38,14 +41,25 @@ from collections import Counter
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from itertools import cycle
+from pathlib import Path
 
 import numpy as np
 
 from appliance.speech.nlu.acceptance import AcceptanceRule
 from appliance.speech.nlu.dataset import Dataset
+from appliance.speech.nlu.fitted import (
+    SHIPPED_PATH,
+    FittedModel,
+    FittedModelError,
+    StaleFittedModel,
+    load_fitted,
+    training_key,
+)
 from appliance.speech.nlu.resources import LanguageResources, load_language_resources
 from appliance.speech.nlu.result import NluResult
 from appliance.speech.nlu.text import normalize, tokenize_light
+
+log = logging.getLogger(__name__)
 
 ENGINE_NAME = "builtin"
 
@@ -68,6 +82,7 @@ class TrainingReport:
     n_features: int
     n_training_rows: int
     n_noise_rows: int
+    source: str = "trained"  # or "fitted file" (see fitted.py)
 
 
 def lookup_key(text: str, stop_words: frozenset[str]) -> str:
@@ -134,7 +149,14 @@ class BuiltinIntentParser:
         threshold: float,
         resources: LanguageResources | None = None,
         seed: int = DEFAULT_SEED,
+        fitted_path: Path | None = SHIPPED_PATH,
+        use_shipped: bool = True,
     ) -> None:
+        """Use the fitted-model file when it was fitted on exactly this dataset, else train.
+
+        ``use_shipped=False`` (or ``fitted_path=None``) always trains: the parity test and
+        the tool that writes the file need the real training.
+        """
         self.dataset = dataset
         self.resources = resources or load_language_resources()
         self.acceptance = AcceptanceRule.for_dataset(dataset, self.resources.stop_words, threshold)
@@ -145,7 +167,39 @@ class BuiltinIntentParser:
         self._coef_columns: list[tuple[float, ...]] = []
         self._intercept: tuple[float, ...] = ()
         self._class_names: list[str | None] = []
-        self.report = self._fit()
+        self.key = training_key(dataset, self.resources, seed)
+        loaded = None
+        if use_shipped and fitted_path is not None:
+            loaded = self._load(fitted_path)
+        self.report = loaded or self._fit()
+
+    def _load(self, path: Path) -> TrainingReport | None:
+        started = time.perf_counter()
+        try:
+            model = load_fitted(path, self.key)
+        except StaleFittedModel as exc:
+            log.info("NLU: fitted model %s not used (%s); training", path, exc)
+            return None
+        except FittedModelError as exc:
+            log.warning("NLU: fitted model %s refused (%s); training instead", path, exc)
+            return None
+        self._lookup = dict(model.lookup)
+        self._vocabulary = dict(model.vocabulary)
+        self._idf = list(model.idf)
+        self._coef_columns = list(model.coef_columns)
+        self._intercept = model.intercept
+        self._class_names = list(model.class_names)
+        return TrainingReport(train_s=time.perf_counter() - started,
+                              n_lookup_keys=len(self._lookup),
+                              n_features=len(self._vocabulary), n_training_rows=0,
+                              n_noise_rows=0, source="fitted file")
+
+    def fitted(self) -> FittedModel:
+        """The state parsing uses, for ``fitted.py`` to write."""
+        return FittedModel(key=self.key, lookup=dict(self._lookup),
+                           vocabulary=dict(self._vocabulary), idf=tuple(self._idf),
+                           coef_columns=tuple(self._coef_columns), intercept=self._intercept,
+                           class_names=tuple(self._class_names))
 
     # -- training -------------------------------------------------------------------------
     def _fit(self) -> TrainingReport:

@@ -86,7 +86,9 @@ def test_threshold_out_of_range_and_unknown_engine_are_refused() -> None:
 
 def test_training_is_deterministic() -> None:
     inputs = list(VARIANTS) + random_word_strings(100)
-    first, second = load_intent_parser(), load_intent_parser()
+    dataset = load_dataset(SHIPPED)
+    first, second = (BuiltinIntentParser(dataset, threshold=0.5, use_shipped=False)
+                     for _ in range(2))
     assert [first.parse(t) for t in inputs] == [second.parse(t) for t in inputs]
 
 
