@@ -79,16 +79,21 @@ class PocketsphinxRecognizer:
         self._initial_cmn = self._decoder.get_cmn()
 
     def reset(self) -> None:
-        """Forget the channel estimate (cepstral mean) learnt from earlier audio, so that
-        unrelated files are decoded independently of their order."""
+        """Forget everything earlier audio taught the front end (channel estimate, noise
+        statistics, feature buffers), so that unrelated files are decoded independently of
+        their order. ``set_cmn`` and ``start_stream`` alone were not enough: the same file
+        run twice in a row decoded alternately as "robot stop" and "robot"; only rebuilding
+        the feature extraction (``reinit_feat``, 0.1 ms) made repeats identical.
+        """
         if self._in_utt:
             self._decoder.end_utt()
             if self._spotter is not None:
                 self._spotter.end_utt()
             self._in_utt = False
-        self._decoder.set_cmn(self._initial_cmn)
-        if self._spotter is not None:
-            self._spotter.set_cmn(self._initial_cmn)
+        for decoder in (self._decoder, self._spotter):
+            if decoder is not None:
+                decoder.reinit_feat()
+                decoder.set_cmn(self._initial_cmn)
 
     def start(self) -> None:
         if self._in_utt:

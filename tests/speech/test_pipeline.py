@@ -104,3 +104,18 @@ def test_rtf_is_reported(pipeline):
     events_for(pipeline, read_wav(DEMO_DIR / "01_sit.wav"))
     stats = pipeline.stats()
     assert stats.audio_s > 1.0 and stats.rtf > 0.0
+
+
+def test_reset_makes_repeated_files_decode_identically(pipeline, tts):
+    """Each evaluation file is an independent trial: the front end's state from the previous
+    file must not change the next result (at half full scale these once alternated between
+    "robot sit down" and "the")."""
+
+    def half_scale(x):
+        return (x.astype(np.float64) * (0.5 * 32767 / np.abs(x).max())).astype(np.int16)
+
+    for text in ("robot speed up", "robot sit down"):
+        x = half_scale(tts(text, "slt"))
+        runs = [[(e.text, e.intent, e.word_confidences) for e in events_for(pipeline, x)]
+                for _ in range(3)]
+        assert runs[1] == runs[0] and runs[2] == runs[0], runs
