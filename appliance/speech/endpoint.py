@@ -72,7 +72,6 @@ class Endpointer:
         self._utt_frames = 0
         self._speech_frames = 0
         self._last_speech = -1
-        self._complete_checked = False
         self._complete = False
 
     def push(self, frame: np.ndarray, score: float) -> list[EndpointOutput]:
@@ -97,15 +96,15 @@ class Endpointer:
             self._below = 0
             self._speech_frames += 1
             self._last_speech = self.frame_index
-            self._complete_checked = False
         else:
             self._below += 1
         reason = ""
         if self._below > 0:
-            if not self._complete_checked:
-                # Ask once per pause: asking the recogniser for a partial result costs time.
-                self._complete = self.is_complete()
-                self._complete_checked = True
+            # Asked on every frame of the pause, not once at its start: the decoder commits
+            # the last word only after a few frames of silence, so at the first quiet frame
+            # the partial often still lacks it ("robot" while "robot stop" was said), and the
+            # utterance waited the long hangover. A partial costs about 10 us (measured).
+            self._complete = self.is_complete()
             needed = self._hangover_complete if self._complete else self._hangover_incomplete
             if self._below >= needed:
                 reason = "silence"
@@ -118,7 +117,6 @@ class Endpointer:
             self.in_utterance = False
             self._above = 0
             self._below = 0
-            self._complete_checked = False
         return out
 
     def flush(self) -> list[EndpointOutput]:

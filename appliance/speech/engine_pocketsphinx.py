@@ -116,10 +116,11 @@ class PocketsphinxRecognizer:
     def finish(self) -> Transcript:
         self._decoder.end_utt()
         self._in_utt = False
-        wake_verified = True
+        detections: list[tuple[int, int]] | None = None  # None: no spotter, trust the grammar
         if self._spotter is not None:
             self._spotter.end_utt()
-            wake_verified = self._spotter.hyp() is not None
+            detections = ([(seg.start_frame, seg.end_frame) for seg in self._spotter.seg()]
+                          if self._spotter.hyp() is not None else [])
         if self._decoder.hyp() is None:
             return Transcript(())
         wake = set(self.vocab.wake_word.split())
@@ -129,8 +130,22 @@ class PocketsphinxRecognizer:
             if text.startswith(("<", "[", "+")):
                 continue  # silence and noise fillers
             confidence = float(min(max(seg.prob, 0.0), 1.0))
-            if text in wake and not wake_verified:
-                confidence = 0.0  # the spotter did not hear it: the gate refuses
+            if text in wake and detections is not None and not any(
+                    spans_agree((seg.start_frame, seg.end_frame), d) for d in detections):
+                confidence = 0.0  # the spotter did not hear it there: the gate refuses
             words.append(Word(text, confidence,
                               seg.start_frame / FRAME_RATE_HZ, seg.end_frame / FRAME_RATE_HZ))
         return Transcript(tuple(words))
+
+
+def spans_agree(a: tuple[int, int], b: tuple[int, int], min_overlap: float = 0.5) -> bool:
+    """True if two (start, end) frame spans share at least ``min_overlap`` of the shorter.
+
+    The grammar decoder must place the wake word somewhere in every command, so it puts
+    "robot" on whatever sound fits best ("let me sit here for a while" -> "robot okay be
+    seated"); the spotter may fire on a different stretch of the same utterance ("for a
+    while"). Only when both decoders hear the wake word in the same place is it verified.
+    """
+    overlap = min(a[1], b[1]) - max(a[0], b[0]) + 1
+    shorter = min(a[1] - a[0], b[1] - b[0]) + 1
+    return shorter > 0 and overlap >= min_overlap * shorter

@@ -35,6 +35,27 @@ def test_hangover_is_short_after_a_complete_command_and_long_otherwise():
     assert run(scores, complete=False)[1][0] == 30 + 50 - 1
 
 
+def test_command_completed_a_few_frames_into_the_pause_gets_the_short_hangover():
+    """The decoder commits the last word only after some silence: the partial becomes a
+    complete command a few frames into the pause, and that must still end the utterance
+    after the short hangover rather than the long one."""
+    ep_frames = []
+
+    def complete_after_pause_frames(n):
+        def is_complete():
+            return len(ep_frames) >= 30 + n
+        return is_complete
+
+    scores = [0.9] * 30 + [0.0] * 80
+    ep = Endpointer(CFG, complete_after_pause_frames(4))
+    frame = np.zeros(160, np.int16)
+    ends = []
+    for i, score in enumerate(scores):
+        ep_frames.append(i)
+        ends += [i for o in ep.push(frame, score) if o.event is EndpointEvent.END]
+    assert ends == [30 + 10 - 1]
+
+
 def test_pause_shorter_than_hangover_does_not_split():
     scores = [0.9] * 30 + [0.0] * 30 + [0.9] * 30 + [0.0] * 60
     events = run(scores)

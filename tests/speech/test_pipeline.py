@@ -48,6 +48,25 @@ def test_speech_without_the_wake_word_never_yields_an_intent(pipeline, tts, text
     assert all(e.intent is None for e in events), [(e.text, e.intent) for e in events]
 
 
+@pytest.mark.parametrize(("text", "voice"), [("slow down, robot", "awb"),
+                                             ("walk forward, robot", "slt")])
+def test_wake_word_after_the_command_yields_no_intent(pipeline, tts, text, voice):
+    """The grammar decoder must put "robot" first, so it puts it on the command's sound
+    ("robot move okay"), while the spotter hears the real "robot" at the end. Both fired
+    ("walk", "stand") before the two decoders had to agree on where the wake word is."""
+    events = events_for(pipeline, tts(text, voice))
+    assert all(e.intent is None for e in events), [(e.text, e.intent) for e in events]
+
+
+def test_spans_agree_needs_half_of_the_shorter_span():
+    from appliance.speech.engine_pocketsphinx import spans_agree
+
+    assert spans_agree((76, 124), (77, 122))
+    assert spans_agree((10, 20), (15, 40))  # 6 of 11 frames
+    assert not spans_agree((27, 77), (178, 208))
+    assert not spans_agree((10, 20), (17, 40))  # 4 of 11 frames
+
+
 def _bad_inputs() -> dict[str, np.ndarray]:
     rng = np.random.default_rng(0)
     n = 3 * 16000
