@@ -24,6 +24,10 @@ class DenoiseConfig:
     #: Feed the recogniser the denoised audio (true) or the raw audio (false); the endpointer
     #: uses RNNoise's speech probability either way.
     enabled: bool = True
+    #: With ``enabled``: an utterance this far (dB) above the noise floor measured before it
+    #: is recognised from the raw audio, where RNNoise's artefacts cost more than the noise
+    #: it removes. 0: always the denoised audio.
+    raw_min_snr_db: float = 0.0
     #: Restart RNNoise when the background level jumps (quiet room -> fan), see denoise docs.
     reset_on_noise_change: bool = False
     noise_change_db: float = 10.0
@@ -79,6 +83,8 @@ def parse_speech_config(table: Any, source: str | None = None) -> SpeechConfig:
     dd = DenoiseConfig()
     denoise = DenoiseConfig(
         enabled=dn.boolean("enabled", dd.enabled),
+        raw_min_snr_db=dn.number("raw_min_snr_db", dd.raw_min_snr_db, min_value=0.0,
+                                 max_value=120.0),
         reset_on_noise_change=dn.boolean("reset_on_noise_change", dd.reset_on_noise_change),
         noise_change_db=dn.number("noise_change_db", dd.noise_change_db, min_value=3.0,
                                   max_value=40.0),

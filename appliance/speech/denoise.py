@@ -16,6 +16,7 @@ import contextlib
 import ctypes
 import importlib.util
 import platform
+from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -29,10 +30,16 @@ RNNOISE_FRAME = 480
 
 @dataclass(frozen=True)
 class DenoisedFrame:
-    """One 10 ms frame at 16 kHz after denoising, with RNNoise's voice probability (0..1)."""
+    """One 10 ms frame at 16 kHz after denoising, the input frame it pairs with, and
+    RNNoise's voice probability (0..1).
 
-    samples: np.ndarray  # int16, FRAME_SAMPLES
+    Both streams come out together so that the pipeline can choose per utterance which one
+    the recogniser hears and measure levels on the microphone signal, with one RNNoise run.
+    """
+
+    samples: np.ndarray  # int16, FRAME_SAMPLES: denoised
     speech_prob: float
+    raw: np.ndarray  # int16, FRAME_SAMPLES: the microphone frame, in step with ``samples``
 
 
 def load_rnnoise_library() -> ctypes.CDLL:
@@ -94,6 +101,8 @@ class RnnoiseDenoiser:
         self._pending48 = np.zeros(0, dtype=np.float32)
         self._pending16 = np.zeros(0, dtype=np.float32)
         self._last_prob = 0.0
+        # Input frames not yet paired with an output frame (the resamplers' delay).
+        self._raw: deque[np.ndarray] = deque()
 
     def reset_network(self) -> None:
         """Fresh RNNoise state only: resampler continuity (and so the audio) is kept."""
@@ -112,6 +121,7 @@ class RnnoiseDenoiser:
             self._free()
 
     def process(self, frame: np.ndarray) -> list[DenoisedFrame]:
+        self._raw.append(np.asarray(frame, dtype=np.int16))
         up = self._up.resample_chunk(frame.astype(np.float32))
         self._pending48 = np.concatenate((self._pending48, up))
         out48: list[np.ndarray] = []
@@ -132,34 +142,6 @@ class RnnoiseDenoiser:
             self._pending16 = self._pending16[FRAME_SAMPLES:]
             # One 16 kHz frame spans one RNNoise frame; the newest probability is the closest.
             prob = probs[min(len(result), len(probs) - 1)] if probs else self._last_prob
-            result.append(DenoisedFrame(samples.astype(np.int16), prob))
+            raw = self._raw.popleft() if self._raw else samples.astype(np.int16)
+            result.append(DenoisedFrame(samples.astype(np.int16), prob, raw))
         return result
-
-
-class PassthroughDenoiser:
-    """No denoising, but still RNNoise's speech probability for the endpointer.
-
-    Used for ``--no-denoise``: the recogniser hears the raw microphone, while utterance
-    detection stays the same, so the comparison isolates the effect of denoising on recognition.
-    """
-
-    def __init__(self) -> None:
-        self._inner = RnnoiseDenoiser()
-        self._raw: list[np.ndarray] = []
-        self.resets = 0
-
-    def reset(self) -> None:
-        self._inner.reset()
-        self._raw.clear()
-
-    def reset_network(self) -> None:
-        self._inner.reset_network()
-        self.resets = self._inner.resets
-
-    def process(self, frame: np.ndarray) -> list[DenoisedFrame]:
-        self._raw.append(frame)
-        out = []
-        for den in self._inner.process(frame):
-            raw = self._raw.pop(0)
-            out.append(DenoisedFrame(raw, den.speech_prob))
-        return out

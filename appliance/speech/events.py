@@ -35,6 +35,7 @@ class UtteranceEvent:
     reason: str = ""  # why there is no intent: no_wake_word, low_confidence, nlu_none, ...
     nlu_engine: str = ""
     word_confidences: dict[str, float] = field(default_factory=dict)
+    heard: str = ""  # the audio the recogniser heard: "denoised" or "raw" (chosen per utterance)
 
     def to_dict(self) -> dict:
         return asdict(self)

@@ -35,16 +35,19 @@ import numpy as np
 
 from appliance.speech.capture import FRAME_DURATION_S, AudioSource
 from appliance.speech.config import SpeechConfig, load_speech_config
-from appliance.speech.denoise import DenoisedFrame, PassthroughDenoiser, RnnoiseDenoiser
+from appliance.speech.denoise import DenoisedFrame, RnnoiseDenoiser
 from appliance.speech.endpoint import Endpointer, EndpointEvent
 from appliance.speech.events import Publisher, Timings, UtteranceEvent
 from appliance.speech.grammar import CommandVocabulary
 from appliance.speech.noise_change import NoiseChangeDetector
 from appliance.speech.recognizer import Recognizer, create_recognizer
-from appliance.speech.vad import NoiseFloorGate
+from appliance.speech.vad import NoiseFloorGate, frame_level_db
 from appliance.speech.wake_word import WakeWordGate
 
 log = logging.getLogger(__name__)
+DENOISED, RAW = 0, 1  # rows of the frame pairs the endpointer carries
+SNR_WINDOW_S = 0.2  # of the utterance after its onset, to measure its level
+SNR_WINDOW_FRAMES = round(SNR_WINDOW_S / FRAME_DURATION_S)
 
 
 def _cpu_clock() -> float:
@@ -127,8 +130,9 @@ class SpeechPipeline:
 
     def reset(self) -> None:
         """Forget all state (between unrelated files): denoiser, endpointer, wake window."""
-        self.denoiser: RnnoiseDenoiser | PassthroughDenoiser = (
-            RnnoiseDenoiser() if self.config.denoise.enabled else PassthroughDenoiser())
+        # RNNoise always runs: its speech probability drives the endpointer, and
+        # ``denoise.enabled`` only chooses which of its two output streams the recogniser hears.
+        self.denoiser = RnnoiseDenoiser()
         self.noise_change = NoiseChangeDetector(self.config.denoise.noise_change_db)
         self.endpointer = Endpointer(self.config.endpoint, self._is_complete)
         self.level_gate = NoiseFloorGate(self.config.endpoint.noise_floor_window_s,
@@ -140,6 +144,10 @@ class SpeechPipeline:
         self._utterances = 0
         self._resets = 0
         self._utt_start_frame = 0
+        self._stream: int | None = None
+        self._pending: list[np.ndarray] = []
+        self._pending_needed = 0
+        self._utt_floor_db = 0.0
 
     def stats(self) -> PipelineStats:
         return PipelineStats(self._frames_in, self._processing_s, self._utterances,
@@ -173,31 +181,85 @@ class SpeechPipeline:
 
     def _after_denoise(self, den: DenoisedFrame) -> list[UtteranceEvent]:
         if (self.config.denoise.reset_on_noise_change and not self.endpointer.in_utterance
-                and self.noise_change.update(den.samples, den.speech_prob)):
+                and self.noise_change.update(den.raw, den.speech_prob)):
             # A new acoustic environment: start RNNoise from scratch rather than wait for it
             # to unlearn the old one (the paper's missed wake words after a room change).
             self.denoiser.reset_network()
             self._resets += 1
         events = []
-        score = self.level_gate.score(den.samples, den.speech_prob)
-        for out in self.endpointer.push(den.samples, score):
+        # Levels are measured on the microphone signal: "the wearer is louder than the
+        # background" is a statement about the sound at the headset, and RNNoise's output
+        # (background removed in pauses, and the resamplers' start-up zeros, which pinned the
+        # floor at 0 dB for the first second) is not a measurement of the background.
+        score = self.level_gate.score(den.raw, den.speech_prob,
+                                      track_floor=not self.endpointer.in_utterance)
+        # Both streams travel through the endpointer (row 0 denoised, row 1 raw); which one
+        # the recogniser hears is chosen per utterance (see ``_choose_stream``).
+        pair = np.stack((den.samples, den.raw))
+        for out in self.endpointer.push(pair, score):
             if out.event is EndpointEvent.START:
                 self._utt_start_frame = self.endpointer.frame_index - len(out.frames) + 1
                 self.recognizer.start()
-                for f in out.frames:
-                    self.recognizer.feed(f)
+                self._stream = None
+                self._pending = list(out.frames)
+                self._pending_needed = len(out.frames) + SNR_WINDOW_FRAMES
+                self._utt_floor_db = self._background_db(out.frames)
+                self._maybe_choose_stream()
             elif out.event is EndpointEvent.AUDIO:
-                for f in out.frames:
-                    self.recognizer.feed(f)
+                if self._stream is None:
+                    self._pending += out.frames
+                    self._maybe_choose_stream()
+                else:
+                    for f in out.frames:
+                        self.recognizer.feed(f[self._stream])
             elif out.event is EndpointEvent.END:
                 events.append(self._finish_utterance(out.speech_end_frame, out.reason,
                                                      _cpu_clock()))
             elif out.event is EndpointEvent.DISCARD:
+                self._pending = []
+                self._stream = None
                 self.recognizer.finish()
         return events
 
+    def _background_db(self, preroll: list[np.ndarray]) -> float:
+        """The background level just before this utterance: the gate's floor, or the median
+        level of the preroll before the onset if that is higher. The floor follows a louder
+        room only within its window, so right after walking into fan noise it still says
+        "quiet", and the utterance would look clean (the noise-step case of the benchmark).
+        """
+        before_onset = preroll[: -self.config.endpoint.start_frames]
+        if not before_onset:
+            return self.level_gate.floor_db
+        recent = float(np.median([frame_level_db(f[RAW]) for f in before_onset]))
+        return max(self.level_gate.floor_db, recent)
+
+    def _maybe_choose_stream(self, now: bool = False) -> None:
+        if self._stream is None and (now or len(self._pending) >= self._pending_needed):
+            self._stream = self._choose_stream(self._pending, self._utt_floor_db)
+            for f in self._pending:
+                self.recognizer.feed(f[self._stream])
+            self._pending = []
+
+    def _choose_stream(self, frames: list[np.ndarray], floor_db: float) -> int:
+        """Row of the (denoised, raw) pair the recogniser hears for this utterance.
+
+        RNNoise's output costs accuracy on clean speech (its artefacts: tuning voices 26.9 %
+        vs 12.0 % IER clean) and gains it in noise (5 dB: 70 % vs 86 %). Which case an
+        utterance is in is measured, not configured: the loudest 10 ms of its first
+        ``SNR_WINDOW_S`` against the background level measured before it. The frames wait (a few
+        milliseconds of decoding to catch up, mid-utterance, not after its end).
+        """
+        dn = self.config.denoise
+        if not dn.enabled:
+            return RAW
+        if dn.raw_min_snr_db <= 0 or not frames:
+            return DENOISED
+        peak_db = max(frame_level_db(f[RAW]) for f in frames)
+        return RAW if peak_db - floor_db >= dn.raw_min_snr_db else DENOISED
+
     def _finish_utterance(self, speech_end_frame: int, reason: str, t0: float
                           ) -> UtteranceEvent:
+        self._maybe_choose_stream(now=True)
         transcript = self.recognizer.finish()
         decided_at_s = self._frames_in * FRAME_DURATION_S
         audio_end_s = (speech_end_frame + 1) * FRAME_DURATION_S
@@ -239,4 +301,5 @@ class SpeechPipeline:
             nlu_engine=nlu_engine,
             word_confidences={f"{i}:{w.text}": round(w.confidence, 3)
                               for i, w in enumerate(transcript.words)},
+            heard="raw" if self._stream == RAW else "denoised",
         )

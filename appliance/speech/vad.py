@@ -22,6 +22,13 @@ import numpy as np
 from appliance.speech.capture import FRAME_DURATION_S
 
 
+def frame_level_db(samples: np.ndarray) -> float:
+    """Power of one frame in dB re 1 LSB^2, DC removed (a DC offset is not sound)."""
+    x = samples.astype(np.float32)
+    x = x - float(x.mean())
+    return 10.0 * math.log10(float(np.mean(x * x)) + 1.0)
+
+
 class NoiseFloorGate:
     def __init__(self, window_s: float = 1.0, margin_db: float = 3.0, ramp_db: float = 4.0,
                  smooth_s: float = 0.1) -> None:
@@ -41,21 +48,24 @@ class NoiseFloorGate:
         self._i = 0
         self.floor_db = 0.0
 
-    def score(self, samples: np.ndarray, speech_prob: float) -> float:
-        x = samples.astype(np.float32)
-        x = x - float(x.mean())  # a DC offset is not sound
-        level_db = 10.0 * math.log10(float(np.mean(x * x)) + 1.0)
+    def score(self, samples: np.ndarray, speech_prob: float, track_floor: bool = True
+              ) -> float:
+        """``track_floor=False`` inside an utterance: the floor is the background's, and a
+        command longer than the window would otherwise become its own floor (the minimum of
+        the last second of speech) and close the gate on its own words."""
+        level_db = frame_level_db(samples)
         if self._smooth_db is None or self._fast_db is None:
             self._smooth_db = self._fast_db = level_db
         self._smooth_db += self._alpha * (level_db - self._smooth_db)
         self._fast_db += self._fast_alpha * (level_db - self._fast_db)
-        self._i += 1
-        while self._mins and self._mins[-1][1] >= self._smooth_db:
-            self._mins.pop()
-        self._mins.append((self._i, self._smooth_db))
-        while self._mins[0][0] <= self._i - self._window:
-            self._mins.popleft()
-        self.floor_db = self._mins[0][1]
+        if track_floor or not self._mins:
+            self._i += 1
+            while self._mins and self._mins[-1][1] >= self._smooth_db:
+                self._mins.pop()
+            self._mins.append((self._i, self._smooth_db))
+            while self._mins[0][0] <= self._i - self._window:
+                self._mins.popleft()
+            self.floor_db = self._mins[0][1]
         if not self.enabled:
             return speech_prob
         above = self._fast_db - self.floor_db - self.margin_db

@@ -14,6 +14,11 @@ def test_defaults_from_empty_table():
     assert parse_speech_config(None).engine == "pocketsphinx"
 
 
+def test_raw_min_snr_is_read():
+    cfg = parse_speech_config({"denoise": {"raw_min_snr_db": 35}})
+    assert cfg.denoise.raw_min_snr_db == 35.0 and cfg.denoise.enabled
+
+
 @pytest.mark.parametrize(
     ("table", "key"),
     [
@@ -26,6 +31,7 @@ def test_defaults_from_empty_table():
          "speech.endpoint.end_threshold"),
         ({"endpoint": {"max_utterance_s": 100}}, "speech.endpoint.max_utterance_s"),
         ({"denoise": {"enabled": "yes"}}, "speech.denoise.enabled"),
+        ({"denoise": {"raw_min_snr_db": -3}}, "speech.denoise.raw_min_snr_db"),
         ({"pocketsphinx": {"beam": 2}}, "speech.pocketsphinx.beam"),
         ({"vosk_model": "../x/y"}, "speech.vosk_model"),
     ],

@@ -67,6 +67,32 @@ def test_spans_agree_needs_half_of_the_shorter_span():
     assert not spans_agree((10, 20), (17, 40))  # 4 of 11 frames
 
 
+def _with_denoise(pipeline, **changes):
+    import dataclasses
+
+    cfg = pipeline.config.replace(
+        denoise=dataclasses.replace(pipeline.config.denoise, **changes))
+    return SpeechPipeline(cfg, pipeline.recognizer, pipeline.vocab, pipeline.intent_parser)
+
+
+def test_recogniser_hears_raw_audio_only_when_the_utterance_is_far_above_the_noise(pipeline):
+    speech = read_wav(DEMO_DIR / "06_stop.wav").astype(np.float64)
+    rng = np.random.default_rng(3)
+    noise = rng.normal(0.0, 1.0, len(speech))
+    loud = np.abs(speech).max()
+    switching = _with_denoise(pipeline, enabled=True, raw_min_snr_db=30.0)
+    quiet_room = np.clip(speech + noise * loud * 1e-3, -32768, 32767)  # ~60 dB below peak
+    noisy_room = np.clip(speech + noise * loud * 0.05, -32768, 32767)  # ~26 dB below peak
+    assert {e.heard for e in events_for(switching, quiet_room)} == {"raw"}
+    assert {e.heard for e in events_for(switching, noisy_room)} == {"denoised"}
+    always_denoised = _with_denoise(pipeline, enabled=True, raw_min_snr_db=0.0)
+    assert {e.heard for e in events_for(always_denoised, quiet_room)} == {"denoised"}
+    never_denoised = _with_denoise(pipeline, enabled=False)
+    assert {e.heard for e in events_for(never_denoised, noisy_room)} == {"raw"}
+    fired = [e.intent for e in events_for(switching, quiet_room) if e.intent]
+    assert fired == ["stop"]
+
+
 def _bad_inputs() -> dict[str, np.ndarray]:
     rng = np.random.default_rng(0)
     n = 3 * 16000
