@@ -1,6 +1,7 @@
 """Speech benchmark: IER on clean speech and at 5 dB SNR, false activations, latency p95,
-RTF on one core and voice-process RSS, per engine, with and without denoising, on the tuning
-split and on the held-out split (voices and noises never used to choose parameters).
+RTF on one core and voice-process RSS, per engine, with and without denoising (and with the
+per-utterance raw/denoised switch when it is configured), on the tuning split and on the
+held-out split (voices and noises never used to choose parameters).
 
     python benchmarks/speech_eval.py [--small] [--out out/speech_evalset] [--split both]
 
@@ -77,7 +78,7 @@ def headline(total: Summary, per: dict[str, Summary], trials) -> dict[str, float
         for t in trials:
             if t.row.intent is not None and pred(t.row.condition):
                 s.add(t)
-        return s.metrics()["ier"]  # type: ignore[return-value]
+        return s.metrics()["ier"]
 
     no_wake = [t for t in trials if t.row.intent is None and t.row.transcript
                and "robot" not in t.row.transcript.lower()]
@@ -86,12 +87,12 @@ def headline(total: Summary, per: dict[str, Summary], trials) -> dict[str, float
         "ier_clean": ier(lambda c: c == "clean"),
         "ier_5db": ier(lambda c: c.endswith("_5dB")),
         "ier_noise_change": ier(lambda c: c.startswith("noise_change")),
-        "false_activation_rate": m["false_activation_rate"],  # type: ignore[dict-item]
+        "false_activation_rate": m["false_activation_rate"],
         "fa_no_wake_word": (sum(t.false_activation for t in no_wake) / len(no_wake)
                             if no_wake else None),
-        "latency_ms_p95": m["latency_ms_p95"],  # type: ignore[dict-item]
-        "rtf": m["rtf"],  # type: ignore[dict-item]
-        "wer": m["wer"],  # type: ignore[dict-item]
+        "latency_ms_p95": m["latency_ms_p95"],
+        "rtf": m["rtf"],
+        "wer": m["wer"],
     }
 
 
@@ -118,9 +119,14 @@ def main() -> int:
         except EngineUnavailable as exc:
             rows.append(f"{engine:13s} skipped: {exc}")
             continue
-        for denoise in (True, False):
-            cfg = base.config.replace(
-                denoise=dataclasses.replace(base.config.denoise, enabled=denoise))
+        # The recogniser hears: "switch" raw or denoised per utterance by its level above the
+        # background (the shipped raw_min_snr_db), "on" always denoised, "off" always raw.
+        modes = {"on": (True, 0.0), "off": (False, 0.0)}
+        if base.config.denoise.raw_min_snr_db > 0:
+            modes = {"switch": (True, base.config.denoise.raw_min_snr_db), **modes}
+        for mode, (enabled, raw_min_snr_db) in modes.items():
+            cfg = base.config.replace(denoise=dataclasses.replace(
+                base.config.denoise, enabled=enabled, raw_min_snr_db=raw_min_snr_db))
             pipeline = SpeechPipeline(cfg, base.recognizer, base.vocab, base.intent_parser)
             for split, manifest in manifests.items():
                 t0 = time.perf_counter()
@@ -131,7 +137,7 @@ def main() -> int:
                 def pct(v: float | None) -> str:
                     return "   -" if v is None else f"{100 * v:5.1f}%"
 
-                line = (f"{engine:13s} {'on' if denoise else 'off':7s} {split:8s} "
+                line = (f"{engine:13s} {mode:7s} {split:8s} "
                         f"{total.utterances:4d} {pct(h['ier_clean']):>8s} "
                         f"{pct(h['ier_5db']):>7s} {pct(h['ier_noise_change']):>7s} "
                         f"{pct(h['false_activation_rate']):>6s} "

@@ -24,10 +24,12 @@ class DenoiseConfig:
     #: Feed the recogniser the denoised audio (true) or the raw audio (false); the endpointer
     #: uses RNNoise's speech probability either way.
     enabled: bool = True
-    #: With ``enabled``: an utterance this far (dB) above the noise floor measured before it
-    #: is recognised from the raw audio, where RNNoise's artefacts cost more than the noise
-    #: it removes. 0: always the denoised audio.
-    raw_min_snr_db: float = 0.0
+    #: With ``enabled``: an utterance whose loudest 10 ms (of its first 0.2 s) is this far
+    #: (dB) above the background measured before it is recognised from the raw audio, where
+    #: RNNoise's artefacts cost more than the noise it removes. 0: always the denoised audio.
+    #: 40 lies in the gap of the tuning set between 20 dB SNR mixtures (estimates <= 30 dB,
+    #: denoising helps) and clean speech (>= 50 dB, raw is better).
+    raw_min_snr_db: float = 40.0
     #: Restart RNNoise when the background level jumps (quiet room -> fan), see denoise docs.
     reset_on_noise_change: bool = False
     noise_change_db: float = 10.0
