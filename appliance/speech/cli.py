@@ -133,7 +133,9 @@ def cmd_eval_speech(args: argparse.Namespace) -> int:
         return result
 
     total, per_condition, trials = evaluate(rows, run)
-    denoise = "denoised" if pipeline.config.denoise.enabled else "raw audio"
+    dn = pipeline.config.denoise
+    denoise = ("raw audio" if not dn.enabled else "denoised" if dn.raw_min_snr_db <= 0
+               else f"denoised, raw above {dn.raw_min_snr_db:g} dB over the background")
     print(f"engine {pipeline.engine}, {denoise}, {len(rows)} files")
     print(format_table(total, per_condition))
     if args.errors:

@@ -17,9 +17,10 @@ so it works on an endless microphone stream. One pipeline object handles one str
 (call ``reset()`` between unrelated files). Construction trains the NLU and loads the acoustic
 model (about a second); processing is single-threaded.
 
-Stages: capture -> RNNoise (speech probability; optionally the denoised audio for the
-recogniser) -> endpointer (hysteresis, adaptive hangover, max length) -> streaming recogniser
-(constrained grammar with a garbage way out) -> wake word gate -> NLU (with threshold) -> event.
+Stages: capture -> RNNoise (speech probability, and the denoised audio that the recogniser
+hears unless the utterance is far above the background) -> level gate -> endpointer
+(hysteresis, adaptive hangover, max length) -> streaming recogniser (constrained grammar
+with a garbage way out) -> wake word gate -> NLU (with threshold) -> event.
 """
 
 from __future__ import annotations
