@@ -134,6 +134,8 @@ def parse_speech_config(table: Any, source: str | None = None) -> SpeechConfig:
         filler_prob=psec.number("filler_prob", dp.filler_prob, min_value=1e-20, max_value=0.5),
         wake_threshold=psec.number("wake_threshold", dp.wake_threshold, min_value=0.0,
                                    max_value=1.0),
+        retry_tail_s=psec.number("retry_tail_s", dp.retry_tail_s, min_value=0.0,
+                                 max_value=1.0),
     )
     psec.reject_unknown()
 

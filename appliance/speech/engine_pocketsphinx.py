@@ -25,6 +25,7 @@ from appliance.speech.recognizer import PocketsphinxSettings, Transcript, Word
 
 log = logging.getLogger(__name__)
 FRAME_RATE_HZ = 100  # PocketSphinx feature frames per second
+SAMPLE_RATE_HZ = 16000
 _ALT_PRON = re.compile(r"\(\d+\)$")
 
 
@@ -77,6 +78,10 @@ class PocketsphinxRecognizer:
             ))
         self._in_utt = False
         self._initial_cmn = self._decoder.get_cmn()
+        self._retry_tail_s = settings.retry_tail_s
+        self._utt_audio: list[bytes] = []
+        self._utt_cmn = self._initial_cmn
+        self.retries = 0  # utterances decoded a second time (see _redecode_with_tail)
 
     def reset(self) -> None:
         """Forget everything earlier audio taught the front end (channel estimate, noise
@@ -98,6 +103,8 @@ class PocketsphinxRecognizer:
     def start(self) -> None:
         if self._in_utt:
             self._decoder.end_utt()
+        self._utt_audio = []
+        self._utt_cmn = self._decoder.get_cmn()
         self._decoder.start_utt()
         if self._spotter is not None:
             self._spotter.start_utt()
@@ -105,6 +112,8 @@ class PocketsphinxRecognizer:
 
     def feed(self, frame: np.ndarray) -> None:
         raw = np.ascontiguousarray(frame, dtype="<i2").tobytes()
+        if self._retry_tail_s > 0:
+            self._utt_audio.append(raw)
         self._decoder.process_raw(raw, False, False)
         if self._spotter is not None:
             self._spotter.process_raw(raw, False, False)
@@ -121,6 +130,9 @@ class PocketsphinxRecognizer:
             self._spotter.end_utt()
             detections = ([(seg.start_frame, seg.end_frame) for seg in self._spotter.seg()]
                           if self._spotter.hyp() is not None else [])
+        if self._decoder.hyp() is None and self._retry_tail_s > 0:
+            self._redecode_with_tail()
+        self._utt_audio = []
         if self._decoder.hyp() is None:
             return Transcript(())
         wake = set(self.vocab.wake_word.split())
@@ -136,6 +148,36 @@ class PocketsphinxRecognizer:
             words.append(Word(text, confidence,
                               seg.start_frame / FRAME_RATE_HZ, seg.end_frame / FRAME_RATE_HZ))
         return Transcript(tuple(words))
+
+
+    def _redecode_with_tail(self) -> None:
+        """A second pass when the grammar search ended outside a final state.
+
+        PocketSphinx's grammar search returns no result at all ("final result does not
+        match the grammar") when, at the last frame, no path has left the last word of a
+        command: the utterance ended while the search was still inside that word. That is a
+        knife edge: the shipped "robot sit down" recording, denoised, decoded with soxr's
+        SIMD resampler and gave nothing with its scalar one (``SOXR_USE_SIMD=0``, as on a
+        CPU without AVX-512), a difference in the last bits of the samples. So the utterance
+        is decoded again from the channel estimate it started with, with its own last
+        ``retry_tail_s`` (the pause the endpointer waited through) appended, giving the
+        search the frames it needs to leave the word. Only this failure pays for it (one
+        more decode of the utterance); the wake word spotter's first-pass result stands, and
+        every word still needs its posterior and the spotter's agreement.
+        """
+        if not self._utt_audio:
+            return
+        audio = b"".join(self._utt_audio)
+        tail = audio[-2 * int(self._retry_tail_s * SAMPLE_RATE_HZ):]
+        self.retries += 1
+        self._decoder.set_cmn(self._utt_cmn)
+        self._decoder.start_utt()
+        self._decoder.process_raw(audio + tail, False, True)
+        self._decoder.end_utt()
+        hyp = self._decoder.hyp()
+        log.debug("grammar search ended outside a final state; second pass with %.2f s of "
+                  "the trailing pause: %s", self._retry_tail_s,
+                  "no result" if hyp is None else repr(hyp.hypstr))
 
 
 def spans_agree(a: tuple[int, int], b: tuple[int, int], min_overlap: float = 0.5) -> bool:

@@ -60,6 +60,7 @@ class PocketsphinxSettings:
     garbage_weight: float = 1e-2
     filler_prob: float = 1e-8
     wake_threshold: float = 1e-20  # keyword-spotting threshold verifying the wake word; 0: off
+    retry_tail_s: float = 0.2  # second pass with this much trailing pause when no final state
 
 
 def create_recognizer(

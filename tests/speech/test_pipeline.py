@@ -164,3 +164,42 @@ def test_reset_makes_repeated_files_decode_identically(pipeline, tts):
         runs = [[(e.text, e.intent, e.word_confidences) for e in events_for(pipeline, x)]
                 for _ in range(3)]
         assert runs[1] == runs[0] and runs[2] == runs[0], runs
+
+
+_KNIFE_EDGE = """
+import dataclasses, json, sys
+from appliance.speech.events import ListPublisher
+from appliance.speech.capture import WavFileSource
+from appliance.speech.pipeline import SpeechPipeline
+from appliance.speech.recognizer import create_recognizer
+base = SpeechPipeline.from_config(engine="pocketsphinx")
+out = {}
+for tail in (0.0, 0.2):
+    ps = dataclasses.replace(base.config.pocketsphinx, retry_tail_s=tail)
+    cfg = base.config.replace(pocketsphinx=ps, denoise=dataclasses.replace(
+        base.config.denoise, raw_min_snr_db=0.0))  # always the denoised audio
+    rec = create_recognizer("pocketsphinx", base.vocab, pocketsphinx=ps)
+    pipe = SpeechPipeline(cfg, rec, base.vocab, base.intent_parser)
+    sink = ListPublisher()
+    pipe.run(WavFileSource(sys.argv[1]), sink)
+    out[str(tail)] = [e.intent for e in sink.events]
+print(json.dumps(out))
+"""
+
+
+def test_a_grammar_search_ending_inside_the_last_word_gets_a_second_pass():
+    """soxr's scalar resampler (``SOXR_USE_SIMD=0``: what a CPU without AVX-512 runs, like
+    the HIL VM's) changes the denoised "robot sit down" in its last bits, and the grammar
+    search then ends inside "down" with no result at all; the second pass with the trailing
+    pause recovers it. Without the second pass the same input gives nothing, so this fails
+    if the knife edge or the remedy goes away unnoticed."""
+    import os
+    import subprocess
+    import sys
+
+    env = dict(os.environ, SOXR_USE_SIMD="0")
+    run = subprocess.run([sys.executable, "-c", _KNIFE_EDGE, str(DEMO_DIR / "07_sit.wav")],
+                         env=env, capture_output=True, text=True, check=True, timeout=300)
+    result = json.loads(run.stdout.strip().splitlines()[-1])
+    assert result["0.2"] == ["sit"]
+    assert result["0.0"] == [None], "the knife edge this guards against no longer shows"
