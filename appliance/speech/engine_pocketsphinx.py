@@ -26,6 +26,7 @@ from appliance.speech.recognizer import PocketsphinxSettings, Transcript, Word
 log = logging.getLogger(__name__)
 FRAME_RATE_HZ = 100  # PocketSphinx feature frames per second
 SAMPLE_RATE_HZ = 16000
+MIN_RETRY_TAIL_S = 0.05  # less known pause than this: no second pass
 _ALT_PRON = re.compile(r"\(\d+\)$")
 
 
@@ -122,7 +123,7 @@ class PocketsphinxRecognizer:
         hyp = self._decoder.hyp()
         return hyp.hypstr.split() if hyp is not None and hyp.hypstr else []
 
-    def finish(self) -> Transcript:
+    def finish(self, trailing_pause_s: float = 0.0) -> Transcript:
         self._decoder.end_utt()
         self._in_utt = False
         detections: list[tuple[int, int]] | None = None  # None: no spotter, trust the grammar
@@ -130,8 +131,9 @@ class PocketsphinxRecognizer:
             self._spotter.end_utt()
             detections = ([(seg.start_frame, seg.end_frame) for seg in self._spotter.seg()]
                           if self._spotter.hyp() is not None else [])
-        if self._decoder.hyp() is None and self._retry_tail_s > 0:
-            self._redecode_with_tail()
+        tail_s = min(self._retry_tail_s, trailing_pause_s)
+        if self._decoder.hyp() is None and tail_s >= MIN_RETRY_TAIL_S:
+            self._redecode_with_tail(tail_s)
         self._utt_audio = []
         if self._decoder.hyp() is None:
             return Transcript(())
@@ -150,7 +152,7 @@ class PocketsphinxRecognizer:
         return Transcript(tuple(words))
 
 
-    def _redecode_with_tail(self) -> None:
+    def _redecode_with_tail(self, tail_s: float) -> None:
         """A second pass when the grammar search ended outside a final state.
 
         PocketSphinx's grammar search returns no result at all ("final result does not
@@ -159,25 +161,27 @@ class PocketsphinxRecognizer:
         knife edge: the shipped "robot sit down" recording, denoised, decoded with soxr's
         SIMD resampler and gave nothing with its scalar one (``SOXR_USE_SIMD=0``, as on a
         CPU without AVX-512), a difference in the last bits of the samples. So the utterance
-        is decoded again from the channel estimate it started with, with its own last
-        ``retry_tail_s`` (the pause the endpointer waited through) appended, giving the
-        search the frames it needs to leave the word. Only this failure pays for it (one
-        more decode of the utterance); the wake word spotter's first-pass result stands, and
-        every word still needs its posterior and the spotter's agreement.
+        is decoded again from the channel estimate it started with, with ``tail_s`` of its
+        own trailing pause appended, giving the search the frames it needs to leave the word.
+        Only utterances that ended in a measured pause qualify (the caller passes how much
+        of the end is pause): repeating the end of an utterance cut mid-word would make the
+        decoder hear speech twice and invent words. Only this failure pays for it (one more
+        decode); the wake word spotter's first-pass result stands, and every word still needs
+        its posterior and the spotter's agreement.
         """
         if not self._utt_audio:
             return
         audio = b"".join(self._utt_audio)
-        tail = audio[-2 * int(self._retry_tail_s * SAMPLE_RATE_HZ):]
+        tail = audio[-2 * int(tail_s * SAMPLE_RATE_HZ):]
         self.retries += 1
         self._decoder.set_cmn(self._utt_cmn)
         self._decoder.start_utt()
         self._decoder.process_raw(audio + tail, False, True)
         self._decoder.end_utt()
         hyp = self._decoder.hyp()
-        log.debug("grammar search ended outside a final state; second pass with %.2f s of "
-                  "the trailing pause: %s", self._retry_tail_s,
-                  "no result" if hyp is None else repr(hyp.hypstr))
+        log.info("grammar search ended outside a final state; second pass with %.2f s of "
+                 "the trailing pause: %s", tail_s,
+                 "no result" if hyp is None else repr(hyp.hypstr))
 
 
 def spans_agree(a: tuple[int, int], b: tuple[int, int], min_overlap: float = 0.5) -> bool:

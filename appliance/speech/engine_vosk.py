@@ -72,7 +72,8 @@ class VoskRecognizer:
         text = json.loads(self._rec.PartialResult()).get("partial", "")
         return [w for w in text.split() if w != "[unk]"]
 
-    def finish(self) -> Transcript:
+    def finish(self, trailing_pause_s: float = 0.0) -> Transcript:
+        del trailing_pause_s  # Vosk's search always ends; nothing to retry
         result = json.loads(self._rec.FinalResult())
         return transcript_from_vosk(result)
 

@@ -34,7 +34,7 @@ from typing import Any
 
 import numpy as np
 
-from appliance.speech.capture import FRAME_DURATION_S, AudioSource
+from appliance.speech.capture import FRAME_DURATION_S, FRAME_SAMPLES, AudioSource
 from appliance.speech.config import SpeechConfig, load_speech_config
 from appliance.speech.denoise import DenoisedFrame, RnnoiseDenoiser
 from appliance.speech.endpoint import Endpointer, EndpointEvent
@@ -165,12 +165,35 @@ class SpeechPipeline:
             n += 1
         return n
 
-    def process(self, frames: Iterable[np.ndarray]) -> Iterator[UtteranceEvent]:
+    def _frames_of_160(self, frames: Iterable[np.ndarray]) -> Iterator[np.ndarray]:
+        """Any chunking of mono int16 audio -> 10 ms frames (the denoiser pairs its raw and
+        denoised streams frame by frame, so it must only ever see whole 10 ms frames)."""
+        carry = np.zeros(0, dtype=np.int16)
+        refused = 0
         for frame in frames:
+            samples = np.asarray(frame, dtype=np.int16)
+            if samples.ndim > 1 and samples.shape[-1] != 1:
+                refused += 1
+                if refused == 1:
+                    log.warning("speech: refusing audio frames of shape %s (mono expected); "
+                                "dropping them", samples.shape)
+                continue
+            samples = samples.reshape(-1)
+            if samples.size == 0:
+                continue
+            carry = np.concatenate((carry, samples)) if carry.size else samples
+            whole = carry.size - carry.size % FRAME_SAMPLES
+            for start in range(0, whole, FRAME_SAMPLES):
+                yield carry[start:start + FRAME_SAMPLES]
+            carry = carry[whole:]
+        # A last partial frame (< 10 ms) is dropped: no command ends in it.
+
+    def process(self, frames: Iterable[np.ndarray]) -> Iterator[UtteranceEvent]:
+        for frame in self._frames_of_160(frames):
             t0 = _cpu_clock()
             self._frames_in += 1
             events = []
-            for den in self.denoiser.process(np.asarray(frame, dtype=np.int16)):
+            for den in self.denoiser.process(frame):
                 events += self._after_denoise(den)
             self._processing_s += _cpu_clock() - t0
             yield from events
@@ -261,7 +284,11 @@ class SpeechPipeline:
     def _finish_utterance(self, speech_end_frame: int, reason: str, t0: float
                           ) -> UtteranceEvent:
         self._maybe_choose_stream(now=True)
-        transcript = self.recognizer.finish()
+        # Frames after the last speech frame were fed to the recogniser as the hangover: a
+        # measured pause. Cut by the length limit or the stream's end, the end is speech.
+        pause_s = ((self.endpointer.frame_index - speech_end_frame) * FRAME_DURATION_S
+                   if reason == "silence" else 0.0)
+        transcript = self.recognizer.finish(trailing_pause_s=max(pause_s, 0.0))
         decided_at_s = self._frames_in * FRAME_DURATION_S
         audio_end_s = (speech_end_frame + 1) * FRAME_DURATION_S
         decision = self.gate.decide(transcript, decided_at_s)

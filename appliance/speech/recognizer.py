@@ -46,7 +46,10 @@ class Recognizer(Protocol):
 
     def partial(self) -> list[str]: ...
 
-    def finish(self) -> Transcript: ...
+    def finish(self, trailing_pause_s: float = 0.0) -> Transcript:
+        """End the utterance; ``trailing_pause_s``: how much of what was fed last is known
+        to be pause (0 when the utterance was cut by the length limit or the stream's end)."""
+        ...
 
 
 class EngineUnavailable(RuntimeError):

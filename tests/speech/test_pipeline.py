@@ -183,6 +183,7 @@ for tail in (0.0, 0.2):
     sink = ListPublisher()
     pipe.run(WavFileSource(sys.argv[1]), sink)
     out[str(tail)] = [e.intent for e in sink.events]
+    out[f"retries {tail}"] = rec.retries
 print(json.dumps(out))
 """
 
@@ -205,3 +206,35 @@ def test_a_grammar_search_ending_inside_the_last_word_gets_a_second_pass():
     # Without the second pass: nothing here (the knife edge), never another command. Whether
     # the edge shows can depend on the CPU's libm variants, so both outcomes are allowed.
     assert result["0.0"] in ([None], ["sit"]), result
+    if result["0.0"] == [None]:
+        assert result["retries 0.2"] >= 1, "recovered without the second pass?"
+    assert result["retries 0.0"] == 0
+
+
+@pytest.mark.parametrize("chunk", [80, 100, 320, 1000])
+def test_any_chunking_of_the_audio_decodes_the_same(pipeline, chunk):
+    x = read_wav(DEMO_DIR / "06_stop.wav")
+    want = [e.intent for e in events_for(pipeline, x)]
+    pipeline.reset()
+    chunks = [np.zeros(0, np.int16)] * 3 + [x[i:i + chunk] for i in range(0, len(x), chunk)]
+    got = [e.intent for e in pipeline.process(chunks)]
+    assert got == want == ["stop"]
+
+
+def test_stereo_frames_are_refused_not_decoded_and_do_not_crash(pipeline, caplog):
+    x = read_wav(DEMO_DIR / "06_stop.wav")
+    pipeline.reset()
+    frames = [np.stack((x[i:i + 160], x[i:i + 160]), axis=1) for i in range(0, len(x), 160)]
+    with caplog.at_level("WARNING", logger="appliance.speech.pipeline"):
+        assert list(pipeline.process(frames)) == []
+    assert caplog.text.count("mono expected") == 1
+
+
+def test_no_second_pass_for_an_utterance_cut_mid_word(pipeline):
+    """The end of a file that stops mid-command is speech, not pause: repeating it would make
+    the decoder hear words twice ("robot stand now now" from a cut "robot stand up")."""
+    x = read_wav(DEMO_DIR / "02_stand.wav")
+    before = pipeline.recognizer.retries
+    events = events_for(pipeline, x[: int(len(x) * 0.66)])
+    assert [e.intent for e in events if e.intent] == []
+    assert pipeline.recognizer.retries == before

@@ -98,6 +98,14 @@ def _finite_floats(value: Any, what: str, length: int | None = None) -> tuple[fl
 def parse_fitted(text: str, expected_key: str) -> FittedModel:
     """Validate a fitted-model file's text; raise ``FittedModelError`` unless fully usable."""
     try:
+        return _parse_fitted(text, expected_key)
+    except (OverflowError, RecursionError, TypeError) as exc:
+        # Huge integers (math.isfinite overflows), absurd nesting, unhashable keys.
+        raise FittedModelError(f"malformed ({type(exc).__name__}: {exc})") from None
+
+
+def _parse_fitted(text: str, expected_key: str) -> FittedModel:
+    try:
         data = json.loads(text)
     except ValueError as exc:
         raise FittedModelError(f"not JSON ({exc})") from None

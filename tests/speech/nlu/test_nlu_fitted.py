@@ -104,6 +104,8 @@ def _mutate(field: str, value: object) -> str:
     (_mutate("lookup", {"jump": "jump"}), "lookup"),
     (_mutate("vocabulary", {"a": 0, "b": 0}), "vocabulary"),
     (_mutate("coef_columns", []), "coef_columns"),
+    (_mutate("intercept", [10 ** 400] * 8), "malformed"),
+    ("[" * 100_000 + "]" * 100_000, "malformed|not a"),
 ])
 def test_malformed_files_are_refused_with_a_reason(text: str, message: str) -> None:
     key = str(_shipped()["key"])
