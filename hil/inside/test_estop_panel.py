@@ -180,6 +180,11 @@ def test_estop_mid_walk_holds_on_the_wire_within_one_cycle(panel: PanelRig,
     assert not any(f.can_id == CONTROL_TYPE and LIMP in f.data for f in after), "went limp"
     moved = [f for f in after if f.can_id == CONTROL_TYPE and not is_hold(f)]
     assert moved == [], f"control type left hold while latched: {moved[:3]}"
+    first_hold = next(f.t_s for f in panel.dump.frames()[start:]
+                      if is_hold(f) and f.t_s >= t_press)
+    late = [f for f in panel.dump.frames()[start:]
+            if f.can_id == POSITION_SETPOINT and f.t_s > first_hold]
+    assert late == [], f"setpoints after the hold while latched: {late[:3]}"
 
 
 def test_latched_estop_refuses_intents_and_its_reset_never_moves(panel: PanelRig) -> None:
@@ -194,6 +199,7 @@ def test_latched_estop_refuses_intents_and_its_reset_never_moves(panel: PanelRig
     assert panel.process.estop_latched
     held_angles = panel.sim_angles()
     panel.reset_and_wait()
+    time.sleep(0.5)  # the latch clears before the controller's own reset has run
     state_after_reset = panel.state()
     reset_at = len(panel.dump.frames())
     time.sleep(2.0)
@@ -215,6 +221,12 @@ def test_estop_latency_repeated_from_standing(panel: PanelRig, measured: Measure
         panel.wait_state("stand", 120.0)
     latencies = []
     for _ in range(5):
+        # Standing under position control, no hold frame lately: the hold after the press
+        # can only come from the press, not from a loop that was holding anyway.
+        assert panel.state() == "stand" and not panel.process.estop_latched
+        time.sleep(0.2)
+        recent = [f for f in panel.dump.frames() if is_hold(f) and f.t_s > time.time() - 0.1]
+        assert recent == [], "hold frames were being sent before the press"
         start = len(panel.dump.frames())
         t_press = panel.press()
         latencies.append(panel.hold_latency_ms(t_press, start))

@@ -12,15 +12,17 @@ commands only.
 from __future__ import annotations
 
 import json
+import queue
 import subprocess
 import sys
+import threading
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import pytest
 
-from hil.inside.processes import wait_for
+from hil.inside.processes import START_TIMEOUT_S, wait_for
 from hil.inside.rig import Rig
 from hil.inside.test_motion_process import assert_setpoints_safe, frames_between
 from hil.suite import PROJECT_DIR
@@ -46,14 +48,29 @@ class VoiceProcess:
              "--socket", str(socket_path), "--wav-stdin"],
             cwd=PROJECT_DIR, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=self._log,
             text=True)  # fmt: skip
+        # Lines arrive through a thread so a stuck voice process fails the test by a
+        # deadline, with its log, instead of hanging the whole VM run.
+        self._lines: queue.Queue[str] = queue.Queue()
+        threading.Thread(target=self._read, daemon=True, name="voice-stdout").start()
 
-    def hear(self, wav: Path) -> list[dict[str, object]]:
-        assert self.proc.stdin is not None and self.proc.stdout is not None
+    def _read(self) -> None:
+        assert self.proc.stdout is not None
+        for line in self.proc.stdout:
+            self._lines.put(line)
+        self._lines.put("")  # end of output
+
+    def hear(self, wav: Path, timeout_s: float = START_TIMEOUT_S) -> list[dict[str, object]]:
+        assert self.proc.stdin is not None
         self.proc.stdin.write(f"{wav}\n")
         self.proc.stdin.flush()
         heard: list[dict[str, object]] = []
         while True:
-            line = self.proc.stdout.readline()
+            try:
+                line = self._lines.get(timeout=timeout_s)
+            except queue.Empty:
+                raise AssertionError(f"voice process silent for {timeout_s:.0f} s on {wav.name}:"
+                                     "\n" + self.log_path.read_text(errors="replace")[-3000:]
+                                     ) from None
             if not line:
                 raise AssertionError("voice process ended early:\n"
                                      + self.log_path.read_text(errors="replace")[-3000:])
