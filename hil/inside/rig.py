@@ -63,6 +63,12 @@ class Rig:
 
     # -- bring-up ------------------------------------------------------------------------
     def start(self, posture: str = "sit", **config: str | bool | int | float) -> Rig:
+        self.start_simulator(posture, **config)
+        self.start_motion()
+        return self
+
+    def start_simulator(self, posture: str = "sit", **config: str | bool | int | float) -> Rig:
+        """A private vcan, ``candump`` on it and ``exovoice sim-exo``; no motion process yet."""
         vcan.load_module()
         self.channel = vcan.unused_name()
         vcan.create(self.channel)
@@ -74,7 +80,6 @@ class Rig:
                         "--config", str(self.config_path), "--control", str(self.control)],
             self.directory / "sim.log")  # fmt: skip
         wait_for(lambda: simctl.answers(self.control), START_TIMEOUT_S, "sim-exo", watch=[self.sim])
-        self.start_motion()
         return self
 
     def start_motion(self) -> None:

@@ -24,9 +24,9 @@ from typing import Any
 
 import pytest
 
-from hil.inside import simctl, vcan
-from hil.inside.appconfig import write_vm_config
+from hil.inside import simctl
 from hil.inside.processes import START_TIMEOUT_S, ExovoiceProcess, wait_for
+from hil.inside.rig import Rig
 from hil.inside.wire import (
     CONTROL_TYPE,
     HOLD,
@@ -112,22 +112,14 @@ def panel(tmp_path_factory: pytest.TempPathFactory) -> Iterator[PanelRig]:
     from appliance.runtime.assembly import AppConfig, build_motion_runtime
     from appliance.runtime.intent_socket import IntentSender
 
-    directory = tmp_path_factory.mktemp("panel")
-    vcan.load_module()
-    channel = vcan.unused_name()
-    vcan.create(channel)
-    config_path = write_vm_config(directory, channel, gpio__enabled=True)
-    control = directory / "sim.sock"
-    dump = Candump(channel, directory / "candump.log")
-    sim = ExovoiceProcess(
-        "sim-exo", ["sim-exo", "--channel", channel, "--posture", "stand",
-                    "--config", str(config_path), "--control", str(control)],
-        directory / "sim.log")  # fmt: skip
+    bench = Rig(tmp_path_factory.mktemp("panel"))  # vcan, candump, sim-exo; no motion process
     old_factory = Device.pin_factory
     runtime = None
     hb_stop = threading.Event()
     try:
-        wait_for(lambda: simctl.answers(control), START_TIMEOUT_S, "sim-exo", watch=[sim])
+        bench.start_simulator("stand", gpio__enabled=True)
+        assert bench.dump is not None and bench.sim is not None
+        channel, config_path = bench.channel, bench.config_path
         Device.pin_factory = MockFactory()
         config = AppConfig.load(config_path)
         runtime = build_motion_runtime(config, interface="socketcan", channel=channel,
@@ -150,8 +142,8 @@ def panel(tmp_path_factory: pytest.TempPathFactory) -> Iterator[PanelRig]:
         threading.Thread(target=heartbeats, daemon=True, name="heartbeat").start()
         assert delivered.wait(60.0), "no heartbeat could be delivered"
         time.sleep(1.0)  # a few loop cycles to read it
-        rig = PanelRig(channel, dump, sim, runtime, Device.pin_factory, config.gpio.estop_pin,
-                       socket_path, control, hb_stop)
+        rig = PanelRig(channel, bench.dump, bench.sim, runtime, Device.pin_factory,
+                       config.gpio.estop_pin, socket_path, bench.control, hb_stop)
         rig.wait_state("stand", 120.0)  # inferred from the simulator's measured angles
         yield rig
     finally:
@@ -159,9 +151,7 @@ def panel(tmp_path_factory: pytest.TempPathFactory) -> Iterator[PanelRig]:
         if runtime is not None:
             runtime.close()
         Device.pin_factory = old_factory
-        sim.stop()
-        dump.stop()
-        vcan.delete(channel)
+        bench.close()
 
 
 def test_estop_mid_walk_holds_on_the_wire_within_one_cycle(panel: PanelRig,

@@ -107,6 +107,13 @@ def ensure_state(rig: Rig, wanted: str) -> None:
         rig.wait_state(wanted)
 
 
+def start_walking(rig: Rig) -> None:
+    """From standing: a live voice heartbeat (walking needs one), then "walk" from the voice."""
+    rig.start_heartbeat()
+    rig.send("walk", source="voice")
+    rig.wait_state("walk")
+
+
 def frames_between(rig: Rig, start: int) -> list[WireFrame]:
     return rig.frames()[start:]
 
@@ -150,9 +157,7 @@ def test_stand_walk_stop_sit_by_intents(rig: Rig, measured: Measured) -> None:
     angles = rig.sim_angles()
     assert max(abs(a) for a in angles) < 5.0, f"not standing: {angles}"
 
-    rig.start_heartbeat()
-    rig.send("walk", source="voice")
-    rig.wait_state("walk")
+    start_walking(rig)
     walk_start = len(rig.frames())
     time.sleep(2.5)  # more than half a gait cycle at omega0 = pi/2
     walk_frames = frames_between(rig, walk_start)
@@ -189,9 +194,7 @@ def test_stand_walk_stop_sit_by_intents(rig: Rig, measured: Measured) -> None:
 
 def test_voice_process_killed_mid_walk_controlled_stop(rig: Rig) -> None:
     ensure_state(rig, "stand")
-    rig.start_heartbeat()
-    rig.send("walk", source="voice")
-    rig.wait_state("walk")
+    start_walking(rig)
     time.sleep(1.0)
     start = len(rig.frames())
     assert rig.heartbeat is not None
@@ -301,9 +304,7 @@ def test_malformed_feedback_never_moves_or_crashes(rig: Rig, kind: str) -> None:
 
 def test_motion_killed_mid_walk_restarts_holding_never_resumes(rig: Rig) -> None:
     ensure_state(rig, "stand")
-    rig.start_heartbeat()
-    rig.send("walk", source="voice")
-    rig.wait_state("walk")
+    start_walking(rig)
     time.sleep(1.5)
     assert rig.motion is not None
     rig.motion.kill()
