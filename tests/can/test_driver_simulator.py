@@ -110,6 +110,16 @@ def close(r: Rig) -> None:
         b.shutdown()
 
 
+def wait_for(predicate, timeout_s: float = 1.0) -> bool:  # type: ignore[no-untyped-def]
+    """Poll until ``predicate()``: the recorder runs on the notifier's thread."""
+    end = time.monotonic() + timeout_s
+    while not predicate():
+        if time.monotonic() > end:
+            return False
+        time.sleep(0.005)
+    return True
+
+
 def sent_setpoints(r: Rig, since: float = 0.0) -> list[tuple[int, ...]]:
     return [struct.unpack("<6b", f[2]) for f in r.wire.host_frames(since) if f[1] == 72]
 
@@ -273,9 +283,11 @@ def test_feedback_loss_holds_then_recovery_does_not_reenable() -> None:
         spacing = np.diff([c.t_s for c in timer])
         assert 0.005 < float(np.median(spacing)) < 0.03
         assert r.driver.send_setpoints(fb.angles_deg) is False
-        time.sleep(0.25)
-        r.cycles(5)
-        assert r.wire.count(85, t_lost) >= 2, "communication mode re-sent to recover"
+        # keep cycling for over three resend periods (0.1 s) after the loss: the link setup
+        # is re-sent at least twice more; the recorder's thread may deliver a little late
+        r.run_until(lambda c: time.time() - t_lost > 0.35, timeout_s=2.0)
+        assert wait_for(lambda: r.wire.count(85, t_lost) >= 2), \
+            "communication mode re-sent to recover"
         assert any(f[1] == 71 and f[2] == bytes([5] * 6) for f in r.wire.host_frames(t_drop))
         assert sent_setpoints(r, t_lost) == []
         assert r.sim.control_types == [p.ControlType.STOPPED] * 6
