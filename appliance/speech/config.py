@@ -52,6 +52,13 @@ class SpeechConfig:
     models_dir: Path = Path("/var/lib/exovoice/models")
     vosk_model: str = "vosk-model-small-en-us-0.15"
     input_device: str = ""  # substring of the PortAudio device name; "" = default input
+    #: Per-utterance gain before the recogniser: the loudest 10 ms of the utterance's start
+    #: is brought to this level (dB re 1 LSB^2; 74 = a peak near -6 dBFS). 0: off.
+    recognizer_level_db: float = 74.0
+    #: Largest gain (dB) it may apply in either direction.
+    recognizer_max_gain_db: float = 30.0
+    #: Utterances already within this many dB of ``recognizer_level_db`` are left as they are.
+    recognizer_level_tolerance_db: float = 4.0
     denoise: DenoiseConfig = field(default_factory=DenoiseConfig)
     endpoint: EndpointConfig = field(default_factory=EndpointConfig)
     pocketsphinx: PocketsphinxSettings = field(default_factory=PocketsphinxSettings)
@@ -157,6 +164,13 @@ def parse_speech_config(table: Any, source: str | None = None) -> SpeechConfig:
         models_dir=_path(s, "models_dir", d.models_dir, base) or d.models_dir,
         vosk_model=vosk_model,
         input_device=s.string("input_device", d.input_device),
+        recognizer_level_db=s.number("recognizer_level_db", d.recognizer_level_db,
+                                     min_value=0.0, max_value=90.0),
+        recognizer_max_gain_db=s.number("recognizer_max_gain_db", d.recognizer_max_gain_db,
+                                        min_value=0.0, max_value=40.0),
+        recognizer_level_tolerance_db=s.number(
+            "recognizer_level_tolerance_db", d.recognizer_level_tolerance_db, min_value=0.0,
+            max_value=20.0),
         denoise=denoise,
         endpoint=endpoint,
         pocketsphinx=ps,

@@ -149,6 +149,7 @@ class SpeechPipeline:
         self._pending: list[np.ndarray] = []
         self._pending_needed = 0
         self._utt_floor_db = 0.0
+        self._gain_db = 0.0
 
     def stats(self) -> PipelineStats:
         return PipelineStats(self._frames_in, self._processing_s, self._utterances,
@@ -235,7 +236,7 @@ class SpeechPipeline:
                     self._maybe_choose_stream()
                 else:
                     for f in out.frames:
-                        self.recognizer.feed(f[self._stream])
+                        self._feed(f)
             elif out.event is EndpointEvent.END:
                 events.append(self._finish_utterance(out.speech_end_frame, out.reason,
                                                      _cpu_clock()))
@@ -260,9 +261,51 @@ class SpeechPipeline:
     def _maybe_choose_stream(self, now: bool = False) -> None:
         if self._stream is None and (now or len(self._pending) >= self._pending_needed):
             self._stream = self._choose_stream(self._pending, self._utt_floor_db)
+            self._gain_db = self._utterance_gain_db(self._pending)
             for f in self._pending:
-                self.recognizer.feed(f[self._stream])
+                self._feed(f)
             self._pending = []
+
+    def _feed(self, pair: np.ndarray) -> None:
+        frame = pair[self._stream]
+        if self._gain_db > 0:
+            # Amplifying, and the utterance got louder than its start (it opened on a step
+            # into fan noise and the command came later): never push a frame above the
+            # reference, which clipped commands that had been heard correctly unamplified.
+            cfg = self.config
+            level_db = frame_level_db(pair[RAW]) + self._gain_db
+            if level_db > cfg.recognizer_level_db + cfg.recognizer_level_tolerance_db:
+                self._gain_db = max(0.0, cfg.recognizer_level_db - frame_level_db(pair[RAW]))
+        if self._gain_db != 0.0:
+            gain = 10.0 ** (self._gain_db / 20.0)
+            frame = np.clip(np.rint(frame * gain), -32768, 32767).astype(np.int16)
+        self.recognizer.feed(frame)
+
+    def _utterance_gain_db(self, frames: list[np.ndarray]) -> float:
+        """One gain for the whole utterance, so the recogniser hears every speaker at the
+        level of its own reference (the evaluation set's -6 dBFS peaks).
+
+        PocketSphinx's features include log energy, and its channel estimate starts each
+        stream from the training data's mean: the same clean commands 20 dB quieter had
+        IER 20 % instead of 12 % (and two false activations), 30 dB quieter 45 %, 6 dB
+        louder 19 %. A headset's gain, the speaker's voice and the distance to the mouth
+        all move the level by that much. The gain is fixed from the loudest 10 ms of the
+        utterance's first ``SNR_WINDOW_S`` (the frames that wait for the stream choice
+        anyway), so it adds no delay and does not pump within words; it scales speech and
+        background alike, so the SNR is unchanged.
+        """
+        target = self.config.recognizer_level_db
+        if target <= 0 or not frames:
+            return 0.0
+        # Measured on the microphone signal, whichever stream is heard: RNNoise's output is
+        # near silence wherever it judged the sound to be noise (an utterance opened by a
+        # step into fan noise measured 30 dB too quiet on it, and its command was then
+        # amplified into clipping).
+        peak_db = max(frame_level_db(f[RAW]) for f in frames)
+        if abs(target - peak_db) <= self.config.recognizer_level_tolerance_db:
+            return 0.0  # in range: small gains only moved decisions at random (docs)
+        limit = self.config.recognizer_max_gain_db
+        return float(min(limit, max(-limit, target - peak_db)))
 
     def _choose_stream(self, frames: list[np.ndarray], floor_db: float) -> int:
         """Row of the (denoised, raw) pair the recogniser hears for this utterance.
