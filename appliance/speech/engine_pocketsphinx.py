@@ -124,7 +124,8 @@ class PocketsphinxRecognizer:
         return hyp.hypstr.split() if hyp is not None and hyp.hypstr else []
 
     def finish(self, trailing_pause_s: float = 0.0) -> Transcript:
-        self._decoder.end_utt()
+        first_pass_words = self.partial()  # the search's best path so far (a second pass may
+        self._decoder.end_utt()            # only confirm it, see _redecode_with_tail)
         self._in_utt = False
         detections: list[tuple[int, int]] | None = None  # None: no spotter, trust the grammar
         if self._spotter is not None:
@@ -133,9 +134,11 @@ class PocketsphinxRecognizer:
                           if self._spotter.hyp() is not None else [])
         tail_s = min(self._retry_tail_s, trailing_pause_s)
         if self._decoder.hyp() is None and tail_s >= MIN_RETRY_TAIL_S:
-            self._redecode_with_tail(tail_s)
+            confirmed = self._redecode_with_tail(tail_s, first_pass_words)
+        else:
+            confirmed = True
         self._utt_audio = []
-        if self._decoder.hyp() is None:
+        if self._decoder.hyp() is None or not confirmed:
             return Transcript(())
         wake = set(self.vocab.wake_word.split())
         words = []
@@ -152,7 +155,7 @@ class PocketsphinxRecognizer:
         return Transcript(tuple(words))
 
 
-    def _redecode_with_tail(self, tail_s: float) -> None:
+    def _redecode_with_tail(self, tail_s: float, first_pass_words: list[str]) -> bool:
         """A second pass when the grammar search ended outside a final state.
 
         PocketSphinx's grammar search returns no result at all ("final result does not
@@ -168,9 +171,15 @@ class PocketsphinxRecognizer:
         decoder hear speech twice and invent words. Only this failure pays for it (one more
         decode); the wake word spotter's first-pass result stands, and every word still needs
         its posterior and the spotter's agreement.
+
+        Returns True only if the second pass heard exactly the words the first pass's best
+        path already held (it let the search leave the last word, nothing more). A second
+        pass that adds or changes words is refused: "hello, how are you" (no wake word) had
+        the partial "robot now reduce" and, given the pause, became "robot now reduce speed",
+        a false activation on the held-out voices.
         """
         if not self._utt_audio:
-            return
+            return False
         audio = b"".join(self._utt_audio)
         tail = audio[-2 * int(tail_s * SAMPLE_RATE_HZ):]
         self.retries += 1
@@ -179,9 +188,14 @@ class PocketsphinxRecognizer:
         self._decoder.process_raw(audio + tail, False, True)
         self._decoder.end_utt()
         hyp = self._decoder.hyp()
+        words = hyp.hypstr.split() if hyp is not None and hyp.hypstr else []
+        confirmed = bool(words) and words == first_pass_words
         log.info("grammar search ended outside a final state; second pass with %.2f s of "
-                 "the trailing pause: %s", tail_s,
-                 "no result" if hyp is None else repr(hyp.hypstr))
+                 "the trailing pause: %s%s", tail_s,
+                 repr(" ".join(words)) if words else "no result",
+                 "" if confirmed or not words else
+                 f" (refused: the first pass had {' '.join(first_pass_words)!r})")
+        return confirmed
 
 
 def spans_agree(a: tuple[int, int], b: tuple[int, int], min_overlap: float = 0.5) -> bool:

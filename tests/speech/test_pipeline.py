@@ -238,3 +238,24 @@ def test_no_second_pass_for_an_utterance_cut_mid_word(pipeline):
     events = events_for(pipeline, x[: int(len(x) * 0.66)])
     assert [e.intent for e in events if e.intent] == []
     assert pipeline.recognizer.retries == before
+
+
+def test_a_second_pass_may_only_confirm_the_first_pass_words(pipeline):
+    """The second pass lets the search leave the word it was inside; one that adds or changes
+    words is refused ("hello, how are you" had the partial "robot now reduce" and became
+    "robot now reduce speed": a false activation without the wake word)."""
+    from appliance.speech.capture import split_frames
+
+    rec = pipeline.recognizer
+    rec.reset()
+    rec.start()
+    for frame in split_frames(read_wav(DEMO_DIR / "07_sit.wav")):
+        rec.feed(frame)
+    rec._decoder.end_utt()
+    heard = rec._decoder.hyp().hypstr.split()
+    assert heard[-2:] == ["sit", "down"]
+    assert rec._redecode_with_tail(0.1, heard) is True
+    assert rec._redecode_with_tail(0.1, heard[:-1]) is False, "a word was added"
+    assert rec._redecode_with_tail(0.1, ["robot", "stand"]) is False
+    rec._in_utt = False
+    rec.reset()
