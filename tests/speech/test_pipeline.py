@@ -252,10 +252,12 @@ def test_a_second_pass_may_only_confirm_the_first_pass_words(pipeline):
     for frame in split_frames(read_wav(DEMO_DIR / "07_sit.wav")):
         rec.feed(frame)
     rec._decoder.end_utt()
+    if rec._spotter is not None:
+        rec._spotter.end_utt()
+    rec._in_utt = False  # both decoders are out of the utterance: the shared pipeline goes on
     heard = rec._decoder.hyp().hypstr.split()
     assert heard[-2:] == ["sit", "down"]
     assert rec._redecode_with_tail(0.1, heard) is True
     assert rec._redecode_with_tail(0.1, heard[:-1]) is False, "a word was added"
     assert rec._redecode_with_tail(0.1, ["robot", "stand"]) is False
-    rec._in_utt = False
     rec.reset()
