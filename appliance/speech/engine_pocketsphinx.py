@@ -154,7 +154,6 @@ class PocketsphinxRecognizer:
                               seg.start_frame / FRAME_RATE_HZ, seg.end_frame / FRAME_RATE_HZ))
         return Transcript(tuple(words))
 
-
     def _redecode_with_tail(self, tail_s: float, first_pass_words: list[str]) -> bool:
         """A second pass when the grammar search ended outside a final state.
 
@@ -187,8 +186,7 @@ class PocketsphinxRecognizer:
         self._decoder.start_utt()
         self._decoder.process_raw(audio + tail, False, True)
         self._decoder.end_utt()
-        hyp = self._decoder.hyp()
-        words = hyp.hypstr.split() if hyp is not None and hyp.hypstr else []
+        words = self.partial()  # after end_utt: the second pass's final words
         confirmed = bool(words) and words == first_pass_words
         log.info("grammar search ended outside a final state; second pass with %.2f s of "
                  "the trailing pause: %s%s", tail_s,

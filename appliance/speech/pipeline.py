@@ -260,8 +260,11 @@ class SpeechPipeline:
 
     def _maybe_choose_stream(self, now: bool = False) -> None:
         if self._stream is None and (now or len(self._pending) >= self._pending_needed):
-            self._stream = self._choose_stream(self._pending, self._utt_floor_db)
-            self._gain_db = self._utterance_gain_db(self._pending)
+            # The loudest 10 ms of the utterance's start, on the microphone signal: it decides
+            # both which stream is heard and the gain it is heard at.
+            peak_db = max((frame_level_db(f[RAW]) for f in self._pending), default=None)
+            self._stream = self._choose_stream(peak_db, self._utt_floor_db)
+            self._gain_db = self._utterance_gain_db(peak_db)
             for f in self._pending:
                 self._feed(f)
             self._pending = []
@@ -273,15 +276,16 @@ class SpeechPipeline:
             # into fan noise and the command came later): never push a frame above the
             # reference, which clipped commands that had been heard correctly unamplified.
             cfg = self.config
-            level_db = frame_level_db(pair[RAW]) + self._gain_db
-            if level_db > cfg.recognizer_level_db + cfg.recognizer_level_tolerance_db:
-                self._gain_db = max(0.0, cfg.recognizer_level_db - frame_level_db(pair[RAW]))
+            level_db = frame_level_db(pair[RAW])
+            if level_db + self._gain_db > (cfg.recognizer_level_db
+                                           + cfg.recognizer_level_tolerance_db):
+                self._gain_db = max(0.0, cfg.recognizer_level_db - level_db)
         if self._gain_db != 0.0:
             gain = 10.0 ** (self._gain_db / 20.0)
             frame = np.clip(np.rint(frame * gain), -32768, 32767).astype(np.int16)
         self.recognizer.feed(frame)
 
-    def _utterance_gain_db(self, frames: list[np.ndarray]) -> float:
+    def _utterance_gain_db(self, peak_db: float | None) -> float:
         """One gain for the whole utterance, so the recogniser hears every speaker at the
         level of its own reference (the evaluation set's -6 dBFS peaks).
 
@@ -293,21 +297,21 @@ class SpeechPipeline:
         utterance's first ``SNR_WINDOW_S`` (the frames that wait for the stream choice
         anyway), so it adds no delay and does not pump within words; it scales speech and
         background alike, so the SNR is unchanged.
+
+        ``peak_db`` is measured on the microphone signal, whichever stream is heard:
+        RNNoise's output is near silence wherever it judged the sound to be noise (an
+        utterance opened by a step into fan noise measured 30 dB too quiet on it, and its
+        command was then amplified into clipping).
         """
         target = self.config.recognizer_level_db
-        if target <= 0 or not frames:
+        if target <= 0 or peak_db is None:
             return 0.0
-        # Measured on the microphone signal, whichever stream is heard: RNNoise's output is
-        # near silence wherever it judged the sound to be noise (an utterance opened by a
-        # step into fan noise measured 30 dB too quiet on it, and its command was then
-        # amplified into clipping).
-        peak_db = max(frame_level_db(f[RAW]) for f in frames)
         if abs(target - peak_db) <= self.config.recognizer_level_tolerance_db:
             return 0.0  # in range: small gains only moved decisions at random (docs)
         limit = self.config.recognizer_max_gain_db
         return float(min(limit, max(-limit, target - peak_db)))
 
-    def _choose_stream(self, frames: list[np.ndarray], floor_db: float) -> int:
+    def _choose_stream(self, peak_db: float | None, floor_db: float) -> int:
         """Row of the (denoised, raw) pair the recogniser hears for this utterance.
 
         RNNoise's output costs accuracy on clean speech (its artefacts: tuning voices 26.9 %
@@ -319,9 +323,8 @@ class SpeechPipeline:
         dn = self.config.denoise
         if not dn.enabled:
             return RAW
-        if dn.raw_min_snr_db <= 0 or not frames:
+        if dn.raw_min_snr_db <= 0 or peak_db is None:
             return DENOISED
-        peak_db = max(frame_level_db(f[RAW]) for f in frames)
         return RAW if peak_db - floor_db >= dn.raw_min_snr_db else DENOISED
 
     def _finish_utterance(self, speech_end_frame: int, reason: str, t0: float
