@@ -150,12 +150,11 @@ class BuiltinIntentParser:
         resources: LanguageResources | None = None,
         seed: int = DEFAULT_SEED,
         fitted_path: Path | None = SHIPPED_PATH,
-        use_shipped: bool = True,
     ) -> None:
         """Use the fitted-model file when it was fitted on exactly this dataset, else train.
 
-        ``use_shipped=False`` (or ``fitted_path=None``) always trains: the parity test and
-        the tool that writes the file need the real training.
+        ``fitted_path=None`` always trains: the parity test and the tool that writes the
+        file need the real training.
         """
         self.dataset = dataset
         self.resources = resources or load_language_resources()
@@ -169,7 +168,7 @@ class BuiltinIntentParser:
         self._class_names: list[str | None] = []
         self.key = training_key(dataset, self.resources, seed)
         loaded = None
-        if use_shipped and fitted_path is not None:
+        if fitted_path is not None:
             loaded = self._load(fitted_path)
         self.report = loaded or self._fit()
 

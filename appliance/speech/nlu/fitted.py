@@ -161,7 +161,7 @@ def main() -> int:
     from appliance.speech.nlu.builtin import BuiltinIntentParser
 
     parser = BuiltinIntentParser(load_dataset(default_dataset_path()), threshold=0.5,
-                                 use_shipped=False)
+                                 fitted_path=None)
     SHIPPED_PATH.write_text(parser.fitted().to_json(), encoding="utf-8")
     print(f"wrote {SHIPPED_PATH} ({parser.report.n_features} features, key "
           f"{parser.fitted().key[:12]})")

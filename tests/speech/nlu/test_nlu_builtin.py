@@ -87,7 +87,7 @@ def test_threshold_out_of_range_and_unknown_engine_are_refused() -> None:
 def test_training_is_deterministic() -> None:
     inputs = list(VARIANTS) + random_word_strings(100)
     dataset = load_dataset(SHIPPED)
-    first, second = (BuiltinIntentParser(dataset, threshold=0.5, use_shipped=False)
+    first, second = (BuiltinIntentParser(dataset, threshold=0.5, fitted_path=None)
                      for _ in range(2))
     assert [first.parse(t) for t in inputs] == [second.parse(t) for t in inputs]
 

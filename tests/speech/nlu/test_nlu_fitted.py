@@ -32,7 +32,7 @@ SHIPPED = REPO / "config" / "intents.yaml"
 
 @pytest.fixture(scope="module")
 def trained() -> BuiltinIntentParser:
-    return BuiltinIntentParser(load_dataset(SHIPPED), threshold=0.5, use_shipped=False)
+    return BuiltinIntentParser(load_dataset(SHIPPED), threshold=0.5, fitted_path=None)
 
 
 @pytest.fixture(scope="module")

@@ -49,7 +49,7 @@ def engines() -> tuple[BuiltinIntentParser, SnipsIntentParser]:
     python = _snips_python()
     dataset = load_dataset(SHIPPED)
     snips = SnipsIntentParser(dataset, threshold=0.5, python=python)
-    yield BuiltinIntentParser(dataset, threshold=0.5, use_shipped=False), snips
+    yield BuiltinIntentParser(dataset, threshold=0.5, fitted_path=None), snips
     snips.close()
 
 
