@@ -24,6 +24,17 @@ START_TIMEOUT_S = 600.0
 STOP_TIMEOUT_S = 20.0
 
 
+def wait_or_kill(proc: subprocess.Popen[Any], timeout_s: float) -> int:
+    """Wait for ``proc`` to exit after it was asked to; SIGKILL it if it has not within
+    ``timeout_s``. Returns its exit code."""
+    try:
+        proc.wait(timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait()
+    return int(proc.returncode)
+
+
 class ExovoiceProcess:
     """One running ``exovoice`` subcommand with its log."""
 
@@ -74,14 +85,10 @@ class ExovoiceProcess:
     def stop(self) -> int:
         """SIGTERM (what systemd sends), then SIGKILL if it does not exit."""
         self.signal(signal.SIGTERM)
-        try:
-            self.proc.wait(timeout=STOP_TIMEOUT_S)
-        except subprocess.TimeoutExpired:
-            self.proc.kill()
-            self.proc.wait()
+        code = wait_or_kill(self.proc, STOP_TIMEOUT_S)
         if not self._log.closed:
             self._log.close()
-        return int(self.proc.returncode)
+        return code
 
 
 def wait_for(condition: Callable[[], Any], timeout_s: float, what: str,

@@ -22,7 +22,7 @@ from pathlib import Path
 
 import pytest
 
-from hil.inside.processes import START_TIMEOUT_S, wait_for
+from hil.inside.processes import START_TIMEOUT_S, wait_for, wait_or_kill
 from hil.inside.rig import Rig
 from hil.inside.test_motion_process import assert_setpoints_safe, frames_between
 from hil.suite import PROJECT_DIR
@@ -81,14 +81,10 @@ class VoiceProcess:
 
     def stop(self) -> int:
         if self.proc.stdin is not None:
-            self.proc.stdin.close()
-        try:
-            self.proc.wait(timeout=60)
-        except subprocess.TimeoutExpired:
-            self.proc.kill()
-            self.proc.wait()
+            self.proc.stdin.close()  # end of input: the voice process exits by itself
+        code = wait_or_kill(self.proc, 60.0)
         self._log.close()
-        return int(self.proc.returncode)
+        return code
 
 
 @pytest.fixture(scope="module")

@@ -15,6 +15,8 @@ from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
+from hil.inside.processes import wait_or_kill
+
 # Host -> exoskeleton
 CONTROL_TYPE = 71
 POSITION_SETPOINT = 72
@@ -115,11 +117,7 @@ class Candump:
         self._stopped = True
         if self._proc.poll() is None:
             self._proc.send_signal(signal.SIGINT)
-            try:
-                self._proc.wait(timeout=5)
-            except subprocess.TimeoutExpired:
-                self._proc.kill()
-                self._proc.wait()
+            wait_or_kill(self._proc, 5.0)
         self._fh.close()
         return self.frames()
 
