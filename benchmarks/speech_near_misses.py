@@ -20,6 +20,7 @@ from pathlib import Path
 from appliance.speech.capture import split_frames
 from appliance.speech.evalset import (
     HELDOUT_VOICES,
+    NEAR_MISSES,
     TUNE_VOICES,
     Voice,
     _place,
@@ -27,12 +28,6 @@ from appliance.speech.evalset import (
     synthesize,
 )
 from appliance.speech.pipeline import SpeechPipeline
-
-#: Not commands, though some share words with commands ("stand by me", "slow and steady").
-NEAR_MISSES = (
-    "robot, hello there", "robot, stand by me", "robot, slow and steady",
-    "robot, what time is it", "robot, the weather is nice today", "robot, tell me a story",
-)
 
 
 def fired(pipeline: SpeechPipeline, voice: Voice, text: str, tmp: Path) -> list[str]:

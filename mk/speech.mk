@@ -17,3 +17,21 @@ speech-bench: $(STAMP)
 
 speech-noise-change: $(STAMP)
 	$(PY) benchmarks/speech_noise_change.py
+
+# The embedding engine's command model (docs/speech.md "The embedding engine"):
+#   make speech-tts-deps   the synthesizers the training voices need (Debian contrib/non-free)
+#   make train-speech      regenerate the synthetic training set and the model, from scratch
+.PHONY: speech-tts-deps train-speech
+
+speech-tts-deps:
+	sed -i 's/^Components: main$$/Components: main contrib non-free/' \
+		/etc/apt/sources.list.d/debian.sources
+	apt-get update -q
+	apt-get install -y -q --no-install-recommends espeak-ng flite sox mbrola mbrola-us1 \
+		mbrola-us2 mbrola-us3 mbrola-en1 mbrola-de1 mbrola-de2 mbrola-de4 mbrola-fr1 \
+		mbrola-nl2 mbrola-pl1 mbrola-hu1 mbrola-gr2 mbrola-sw1 mbrola-af1 mbrola-ro1 \
+		festival festvox-kdlpc16k festvox-rablpc16k festvox-don festvox-us1 festvox-us2 \
+		festvox-us3 festvox-en1 rhvoice rhvoice-english libttspico-utils
+
+train-speech: $(STAMP)
+	$(PY) -m appliance.speech.training --out out/train_speech

@@ -40,6 +40,9 @@ def register(subparsers: Any) -> None:
     p.add_argument("--no-denoise", action="store_true", help="recognise the raw audio")
     p.add_argument("--json", action="store_true", help="print a JSON summary as the last line")
     p.add_argument("--errors", action="store_true", help="list the files scored as errors")
+    p.add_argument("--plot", metavar="PNG", default=None,
+                   help="write the DET curve (false accepts vs false rejects over the "
+                        "threshold; engines that score classes: embedding)")
     p.set_defaults(func=cmd_eval_speech)
 
     p = subparsers.add_parser("models", help="speech model management")
@@ -110,8 +113,11 @@ def cmd_eval_speech(args: argparse.Namespace) -> int:
     from appliance.speech.evaluation import (
         ManifestError,
         ProgressBar,
+        det_points,
         evaluate,
         format_table,
+        per_voice,
+        plot_det,
         read_manifest,
     )
     from appliance.speech.evaluation_runner import FileEvaluator
@@ -138,6 +144,21 @@ def cmd_eval_speech(args: argparse.Namespace) -> int:
                else f"denoised, raw above {dn.raw_min_snr_db:g} dB over the background")
     print(f"engine {pipeline.engine}, {denoise}, {len(rows)} files")
     print(format_table(total, per_condition))
+    voices = per_voice(trials)
+    if voices:
+        print()
+        print(format_table(total, voices).replace("condition", "voice    ", 1))
+    if args.plot:
+        points = det_points(trials)
+        if not points:
+            print(f"no DET plot: engine {pipeline.engine} records no class scores")
+        else:
+            m = total.metrics()
+            plot_det(points, args.plot, f"{pipeline.engine}: {Path(args.manifest).parent.name}"
+                     f" ({len(rows)} files)",
+                     {"far": float(m["false_activation_rate"] or 0.0),
+                      "frr": float(m["ier"] or 0.0)})
+            print(f"wrote {args.plot}")
     if args.errors:
         for t in trials:
             wrong = t.false_activation if t.row.intent is None else t.intent_error

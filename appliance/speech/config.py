@@ -51,6 +51,8 @@ class SpeechConfig:
     nlu_threshold: float | None = None  # None: the NLU's own default
     models_dir: Path = Path("/var/lib/exovoice/models")
     vosk_model: str = "vosk-model-small-en-us-0.15"
+    #: The embedding engine's command model folder; None: the one shipped in the package.
+    command_model_dir: Path | None = None
     input_device: str = ""  # substring of the PortAudio device name; "" = default input
     #: Per-utterance gain before the recogniser: the loudest 10 ms of the utterance's start
     #: is brought to this level (dB re 1 LSB^2; 74 = a peak near -6 dBFS). 0: off.
@@ -163,6 +165,7 @@ def parse_speech_config(table: Any, source: str | None = None) -> SpeechConfig:
         nlu_threshold=nlu_threshold,
         models_dir=_path(s, "models_dir", d.models_dir, base) or d.models_dir,
         vosk_model=vosk_model,
+        command_model_dir=_path(s, "command_model_dir", None, base),
         input_device=s.string("input_device", d.input_device),
         recognizer_level_db=s.number("recognizer_level_db", d.recognizer_level_db,
                                      min_value=0.0, max_value=90.0),

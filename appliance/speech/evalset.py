@@ -19,7 +19,6 @@ from __future__ import annotations
 import argparse
 import csv
 import shutil
-import subprocess
 import tempfile
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -27,7 +26,11 @@ from pathlib import Path
 
 import numpy as np
 
-from appliance.speech.capture import SAMPLE_RATE_HZ, read_wav, write_wav
+from appliance.speech.capture import SAMPLE_RATE_HZ, write_wav
+from appliance.speech.tts import Voice, synthesize
+
+__all__ = ["HELDOUT_VOICES", "TUNE_VOICES", "Voice", "generate_items", "synthesize",
+           "write_set"]
 
 PAPER_PHRASES = (
     "keep moving", "don't change", "maintain speed", "stand up", "stand", "sit down", "sit",
@@ -53,6 +56,14 @@ DISTRACTORS = (
     "sit down", "slow down please", "the weather is nice today", "I will go faster tomorrow",
     "robot", "hello robot", "what time is it", "let me sit here for a while",
 )
+#: Non-commands said after the wake word ("robot, what time is it"): the wake word gate cannot
+#: refuse these, the recogniser must. Some share words with commands ("stand by me").
+NEAR_MISSES = (
+    "robot, hello there", "robot, stand by me", "robot, slow and steady",
+    "robot, what time is it", "robot, the weather is nice today", "robot, tell me a story",
+    "robot, turn off the radio", "robot, where are my keys", "robot, I need a break",
+    "robot, good night",
+)
 BABBLE_SENTENCES = (
     "the meeting was moved to the afternoon", "she bought three apples at the market",
     "can you pass me the salt", "my brother lives in a small town", "the train leaves at nine",
@@ -60,40 +71,20 @@ BABBLE_SENTENCES = (
 )
 
 
-@dataclass(frozen=True)
-class Voice:
-    engine: str  # espeak or flite
-    name: str
-    speed_wpm: int = 160
-
-    @property
-    def label(self) -> str:
-        return f"{self.engine}-{self.name.replace('+', '_')}-{self.speed_wpm}"
-
-
 TUNE_VOICES = (
-    Voice("espeak", "en-us", 150), Voice("espeak", "en-gb+m3", 175),
-    Voice("flite", "awb"), Voice("flite", "rms"),
+    # Voices of the training synthesizers that training never used: the command model's
+    # thresholds and the grammar engines' parameters are chosen on these.
+    Voice("espeak", "en-us+m5", 150), Voice("espeak", "en-gb-x-rp+f5", 175),
+    Voice("mbrola", "mb-us3", 160), Voice("mbrola", "mb-de2-en", 150),
+    Voice("festival", "rab_diphone"), Voice("rhvoice", "lyubov"),
 )
 HELDOUT_VOICES = (
-    Voice("espeak", "en-029+f2", 140), Voice("espeak", "en-gb-scotland", 165),
-    Voice("espeak", "en-us-nyc+m5", 185), Voice("flite", "slt"), Voice("flite", "kal16"),
+    # Whole synthesizers that neither training nor tuning ever heard: Flite and SVOX Pico.
+    Voice("flite", "slt"), Voice("flite", "kal16"), Voice("flite", "awb"),
+    Voice("flite", "rms"), Voice("pico", "en-US"), Voice("pico", "en-GB"),
 )
 TUNE_NOISES = ("fan", "babble")
-HELDOUT_NOISES = ("hum", "white")
-
-
-def synthesize(voice: Voice, text: str, tmp: Path) -> np.ndarray:
-    out = tmp / "tts.wav"
-    if voice.engine == "espeak":
-        cmd = ["espeak-ng", "-v", voice.name, "-s", str(voice.speed_wpm), "-w", str(out), text]
-    elif voice.engine == "flite":
-        cmd = ["flite", "-voice", voice.name, "-t", text, "-o", str(out)]
-    else:
-        raise ValueError(voice.engine)
-    subprocess.run(cmd, check=True, capture_output=True)
-    x = read_wav(out).astype(np.float32)
-    return x
+HELDOUT_NOISES = ("fan", "babble", "hum")
 
 
 def active_power(x: np.ndarray) -> float:
@@ -167,6 +158,7 @@ class Item:
     condition: str
     samples: np.ndarray
     speech_end_s: float | None
+    voice: str = ""
 
 
 def _place(speech: np.ndarray, lead_s: float, tail_s: float) -> tuple[np.ndarray, float]:
@@ -205,13 +197,14 @@ def generate_items(
                 power = active_power(speech)
                 clean, end_s = _place(speech, 0.5, 0.6)
                 base = f"{voice.label}-cmd{i:02d}"
-                yield Item(f"{base}-clean", text, intent, "clean", _to_int16(clean), end_s)
+                yield Item(f"{base}-clean", text, intent, "clean", _to_int16(clean), end_s,
+                           voice.label)
                 # Each command once per noise at one SNR (rotating), to keep the set small.
                 for k, noise in enumerate(noises):
                     snr = snrs_db[(i + k) % len(snrs_db)]
                     n = make_noise(noise, len(clean), rng, tmp)
                     yield Item(f"{base}-{noise}{snr:g}", text, intent, f"{noise}_{snr:g}dB",
-                               _to_int16(_mix(clean, n, snr, power)), end_s)
+                               _to_int16(_mix(clean, n, snr, power)), end_s, voice.label)
                 if i % 2 == 0:
                     # Quiet, then noise starts; the command follows within 2 s.
                     delay_s = (0.3, 0.8, 1.5)[(i // 2) % 3]
@@ -221,7 +214,7 @@ def generate_items(
                     n = make_noise(noise, len(placed), rng, tmp)
                     n[: int(quiet_s * SAMPLE_RATE_HZ)] *= 0.01
                     yield Item(f"{base}-change", text, intent, "noise_change_10dB",
-                               _to_int16(_mix(placed, n, 10.0, power)), end_s2)
+                               _to_int16(_mix(placed, n, 10.0, power)), end_s2, voice.label)
             for j, text in enumerate(DISTRACTORS if not small else DISTRACTORS[::2]):
                 speech = synthesize(voice, text, tmp)
                 clean, _ = _place(speech, 0.5, 0.6)
@@ -230,7 +223,12 @@ def generate_items(
                              active_power(speech)) if j % 2 else clean
                 cond = "distractor_speech"
                 yield Item(f"{voice.label}-distractor{j:02d}", text, "none", cond,
-                           _to_int16(mixed), None)
+                           _to_int16(mixed), None, voice.label)
+            for j, text in enumerate(NEAR_MISSES if not small else NEAR_MISSES[::2]):
+                speech = synthesize(voice, text, tmp)
+                clean, _ = _place(speech, 0.5, 0.6)
+                yield Item(f"{voice.label}-nearmiss{j:02d}", text, "none",
+                           "distractor_after_wake", _to_int16(clean), None, voice.label)
         # Non-speech: silence, pure noise, white noise, clipping, DC offset.
         n_samples = 3 * SAMPLE_RATE_HZ
         yield Item("silence", "", "none", "distractor_nonspeech",
@@ -245,11 +243,12 @@ def write_set(out_dir: Path, items: Iterator[Item]) -> Path:
     manifest = out_dir / "manifest.csv"
     with manifest.open("w", newline="") as fh:
         w = csv.writer(fh)
-        w.writerow(["wav", "transcript", "intent", "condition", "speech_end_s"])
+        w.writerow(["wav", "transcript", "intent", "condition", "speech_end_s", "voice"])
         for item in items:
             write_wav(out_dir / f"{item.name}.wav", item.samples)
             w.writerow([f"{item.name}.wav", item.text, item.intent, item.condition,
-                        "" if item.speech_end_s is None else f"{item.speech_end_s:.3f}"])
+                        "" if item.speech_end_s is None else f"{item.speech_end_s:.3f}",
+                        item.voice])
     return manifest
 
 

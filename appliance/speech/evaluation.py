@@ -39,6 +39,7 @@ class ManifestRow:
     intent: str | None  # None: no command may fire
     condition: str = "all"
     speech_end_s: float | None = None
+    voice: str = ""  # who speaks (per-voice tables); "" when the manifest does not say
 
 
 def read_manifest(path: str | Path) -> list[ManifestRow]:
@@ -70,6 +71,7 @@ def read_manifest(path: str | Path) -> list[ManifestRow]:
             wav=(p.parent / wav), transcript=(rec.get("transcript") or "").strip(),
             intent=None if intent == "none" else intent,
             condition=(rec.get("condition") or "").strip() or "all", speech_end_s=end,
+            voice=(rec.get("voice") or "").strip(),
         ))
     if not rows:
         raise ManifestError(f"{p}: no rows")
@@ -94,6 +96,8 @@ class TrialResult:
     latency_ms: float | None
     processing_s: float
     audio_s: float
+    #: (class, probability) of each utterance, from engines that score classes (embedding)
+    scores: tuple[tuple[str, float], ...] = ()
 
     @property
     def intent_error(self) -> bool:
@@ -171,6 +175,75 @@ def evaluate(
         total.add(t)
         per_condition.setdefault(row.condition, Summary()).add(t)
     return total, per_condition, trials
+
+
+def per_voice(trials: Iterable[TrialResult]) -> dict[str, Summary]:
+    out: dict[str, Summary] = {}
+    for t in trials:
+        if t.row.voice:
+            out.setdefault(t.row.voice, Summary()).add(t)
+    return out
+
+
+def det_points(trials: Iterable[TrialResult], steps: int = 100
+               ) -> list[tuple[float, float, float]]:
+    """(threshold, false-accept rate, false-reject rate) over a common threshold on the
+    engine's class probability, from the scores the trials recorded.
+
+    A command file is accepted at threshold t if one of its utterances was scored as its own
+    ``wake:<intent>`` class with probability >= t; a non-command file is a false accept if
+    any utterance was scored as any ``wake:`` class with probability >= t. Files of engines
+    that record no scores are skipped (the list is empty for them).
+    """
+    pos: list[float] = []
+    neg: list[float] = []
+    for t in trials:
+        if not t.scores:
+            continue
+        if t.row.intent is None:
+            neg.append(max((p for c, p in t.scores if c.startswith("wake:")), default=0.0))
+        else:
+            pos.append(max((p for c, p in t.scores if c == f"wake:{t.row.intent}"),
+                           default=0.0))
+    if not pos or not neg:
+        return []
+    points = []
+    for i in range(steps + 1):
+        th = i / steps
+        far = sum(v >= th and v > 0 for v in neg) / len(neg)
+        frr = sum(not (v >= th and v > 0) for v in pos) / len(pos)
+        points.append((th, far, frr))
+    return points
+
+
+def plot_det(points: list[tuple[float, float, float]], path: str | Path, title: str,
+             operating: dict[str, float] | None = None) -> None:
+    """The DET curve as a PNG (matplotlib, no display needed)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(5.5, 4.5))
+    far = [max(p[1], 1e-4) * 100 for p in points]
+    frr = [max(p[2], 1e-4) * 100 for p in points]
+    ax.plot(far, frr, "-", color="tab:blue", label="common threshold 0..1")
+    for th, a, r in points:
+        if round(th * 100) in (30, 50, 70, 90):
+            ax.annotate(f"{th:.1f}", (max(a, 1e-4) * 100, max(r, 1e-4) * 100), fontsize=7)
+    if operating:
+        ax.plot([max(operating["far"], 1e-4) * 100], [max(operating["frr"], 1e-4) * 100],
+                "o", color="tab:red", label="as configured (per-intent thresholds)")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("false accepts: non-command files firing a command (%)")
+    ax.set_ylabel("false rejects: commands not heard as themselves (%)")
+    ax.set_title(title, fontsize=9)
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=7, loc="upper right")
+    fig.tight_layout()
+    fig.savefig(str(path), dpi=120)
+    plt.close(fig)
 
 
 def format_table(total: Summary, per_condition: dict[str, Summary]) -> str:

@@ -14,7 +14,13 @@ class FileEvaluator:
     def run(self, row: ManifestRow) -> TrialResult:
         samples = read_wav(row.wav)
         self.pipeline.reset()
-        events = list(self.pipeline.process(split_frames(samples)))
+        events = []
+        scores = []
+        for event in self.pipeline.process(split_frames(samples)):
+            events.append(event)
+            last = getattr(self.pipeline.recognizer, "last", None)
+            if last is not None:  # the embedding engine's class and probability
+                scores.append((last.label, last.probability))
         stats = self.pipeline.stats()
         fired = [e.intent for e in events if e.intent is not None]
         latency = None
@@ -25,4 +31,5 @@ class FileEvaluator:
                            if row.speech_end_s is not None else t.latency_ms)
                 break
         hypothesis = " ".join(e.text for e in events if e.text)
-        return TrialResult(row, fired, hypothesis, latency, stats.processing_s, stats.audio_s)
+        return TrialResult(row, fired, hypothesis, latency, stats.processing_s, stats.audio_s,
+                           tuple(scores))

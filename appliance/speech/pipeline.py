@@ -120,7 +120,7 @@ class SpeechPipeline:
                                              max_words=cfg.grammar_max_words)
         recognizer = create_recognizer(
             cfg.engine, vocab, models_dir=cfg.models_dir, vosk_model=cfg.vosk_model,
-            pocketsphinx=cfg.pocketsphinx,
+            pocketsphinx=cfg.pocketsphinx, command_model_dir=cfg.command_model_dir,
         )
         vocab = getattr(recognizer, "vocab", vocab)
         return cls(cfg, recognizer, vocab, parser)

@@ -15,7 +15,7 @@ import numpy as np
 
 from appliance.speech.grammar import CommandVocabulary
 
-ENGINES: tuple[str, ...] = ("pocketsphinx", "vosk")
+ENGINES: tuple[str, ...] = ("embedding", "pocketsphinx", "vosk")
 
 
 @dataclass(frozen=True)
@@ -69,11 +69,16 @@ class PocketsphinxSettings:
 def create_recognizer(
     engine: str, vocab: CommandVocabulary, *, models_dir: Path | None = None,
     vosk_model: str = "", pocketsphinx: PocketsphinxSettings | None = None,
+    command_model_dir: Path | None = None,
 ) -> Recognizer:
     if engine == "pocketsphinx":
         from appliance.speech.engine_pocketsphinx import PocketsphinxRecognizer
 
         return PocketsphinxRecognizer(vocab, pocketsphinx or PocketsphinxSettings())
+    if engine == "embedding":
+        from appliance.speech.engine_embedding import EmbeddingRecognizer
+
+        return EmbeddingRecognizer(vocab, command_model_dir)
     if engine == "vosk":
         from appliance.speech.engine_vosk import VoskRecognizer, resolve_vosk_model
 

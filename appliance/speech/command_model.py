@@ -1,0 +1,191 @@
+"""The command model: a small head over the pretrained speech embedding that says which
+whole phrase an utterance was ("robot, stop", "stop" without the wake word, "robot" alone,
+"robot" + something that is no command, or none of these).
+
+Why whole phrases and not words: the embedding sees about 0.8 s at a time, which covers
+"robot stop" in one or two windows, so a classifier over the utterance's embedding sequence
+learns the wake word and the command together, and learns to refuse "robot, what time is
+it" from examples of exactly that (the grammar decoders mapped it to the nearest command).
+
+Files (shipped in ``appliance/speech/data/command_model/``, made by ``make train-speech``):
+- ``command_model.npz``: the weights (numpy arrays, no pickle);
+- ``command_model.json``: format version, classes, canonical phrase per intent, thresholds,
+  the sha256 of the npz, the front end's file hashes, and the training summary/manifest.
+Inference is numpy only (two matrix products), so the Pi needs neither torch nor sklearn.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from appliance.speech.speech_embedding import EMBEDDING_DIM, EMBEDDING_SHA256, MEL_SHA256
+
+FORMAT_VERSION = 1
+SHIPPED_MODEL_DIR = Path(__file__).resolve().parent / "data" / "command_model"
+WEIGHTS_NAME = "command_model.npz"
+MANIFEST_NAME = "command_model.json"
+N_SEGMENTS = 4
+FEATURE_DIM = EMBEDDING_DIM * (N_SEGMENTS + 2) + 1
+
+#: Classes other than ``wake:<intent>`` and ``bare:<intent>``.
+NONE = "none"  # speech without the wake word that is no command, or not speech
+WAKE_ONLY = "wake_only"  # "robot" alone: arms the gate for the next utterance
+WAKE_OTHER = "wake_other"  # "robot" + words that are no command: refused
+
+
+class CommandModelError(RuntimeError):
+    """The model files are missing, corrupt or of another version: one line, no traceback."""
+
+
+def pool_features(embeddings: np.ndarray) -> np.ndarray:
+    """Embedding sequence (n, 96) -> one fixed-size vector.
+
+    Four time segments' means keep the order ("robot stop" vs "stop robot"), the maximum
+    and standard deviation keep short events, and log(n) the length. Written out here (and
+    used by training) so the appliance and the trainer cannot differ.
+    """
+    e = np.asarray(embeddings, dtype=np.float32)
+    if e.ndim != 2 or e.shape[1] != EMBEDDING_DIM:
+        raise ValueError(f"embeddings must be (n, {EMBEDDING_DIM}), got {e.shape}")
+    n = e.shape[0]
+    if n == 0:
+        return np.zeros(FEATURE_DIM, dtype=np.float32)
+    parts = []
+    for i in range(N_SEGMENTS):
+        lo = (i * n) // N_SEGMENTS
+        hi = max(((i + 1) * n) // N_SEGMENTS, lo + 1)
+        lo = min(lo, n - 1)
+        parts.append(e[lo:hi].mean(axis=0))
+    parts.append(e.max(axis=0))
+    parts.append(e.std(axis=0))
+    parts.append(np.array([math.log(n)], dtype=np.float32))
+    return np.concatenate(parts).astype(np.float32)
+
+
+def _sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+@dataclass(frozen=True)
+class CommandModel:
+    classes: tuple[str, ...]
+    canonical: dict[str, str]  # intent -> phrase the NLU maps to it
+    thresholds: dict[str, float]  # intent -> minimum probability of its wake class
+    mean: np.ndarray
+    scale: np.ndarray
+    layers: tuple[tuple[np.ndarray, np.ndarray], ...]  # (W, b) per layer, ReLU between
+    info: dict[str, Any]
+
+    @property
+    def intents(self) -> tuple[str, ...]:
+        return tuple(c.split(":", 1)[1] for c in self.classes if c.startswith("wake:"))
+
+    def probabilities(self, features: np.ndarray) -> np.ndarray:
+        """Class probabilities of pooled features (one vector or a batch)."""
+        x = (np.atleast_2d(features).astype(np.float32) - self.mean) / self.scale
+        for i, (w, b) in enumerate(self.layers):
+            x = x @ w + b
+            if i < len(self.layers) - 1:
+                x = np.maximum(x, 0.0)
+        x = x - x.max(axis=1, keepdims=True)
+        p = np.exp(x)
+        p /= p.sum(axis=1, keepdims=True)
+        return p[0] if np.ndim(features) == 1 else p
+
+    def save(self, directory: Path) -> Path:
+        """Write weights and manifest; the manifest records the weights' sha256."""
+        directory.mkdir(parents=True, exist_ok=True)
+        arrays: dict[str, np.ndarray] = {"mean": self.mean, "scale": self.scale}
+        for i, (w, b) in enumerate(self.layers):
+            arrays[f"w{i}"] = w.astype(np.float32)
+            arrays[f"b{i}"] = b.astype(np.float32)
+        weights = directory / WEIGHTS_NAME
+        np.savez(weights, **arrays)  # type: ignore[arg-type]
+        manifest = {
+            "format_version": FORMAT_VERSION,
+            "classes": list(self.classes),
+            "canonical": self.canonical,
+            "thresholds": self.thresholds,
+            "n_layers": len(self.layers),
+            "feature_dim": FEATURE_DIM,
+            "weights_sha256": _sha256(weights),
+            "front_end": {"melspectrogram_sha256": MEL_SHA256,
+                          "embedding_model_sha256": EMBEDDING_SHA256},
+            **self.info,
+        }
+        path = directory / MANIFEST_NAME
+        path.write_text(json.dumps(manifest, indent=1, sort_keys=True) + "\n")
+        return path
+
+
+def load_command_model(directory: Path | None = None) -> CommandModel:
+    """Load and validate; every failure is a ``CommandModelError`` naming the file."""
+    d = directory or SHIPPED_MODEL_DIR
+    mpath, wpath = d / MANIFEST_NAME, d / WEIGHTS_NAME
+    try:
+        meta = json.loads(mpath.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise CommandModelError(f"command model manifest missing: {mpath} "
+                                "(make train-speech builds it)") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise CommandModelError(f"command model manifest {mpath} unreadable: {exc}") from None
+    if not isinstance(meta, dict):
+        raise CommandModelError(f"command model manifest {mpath} is not a JSON object")
+    if meta.get("format_version") != FORMAT_VERSION:
+        raise CommandModelError(
+            f"command model {mpath} has format version {meta.get('format_version')!r}; "
+            f"this software reads version {FORMAT_VERSION}")
+    front = meta.get("front_end") or {}
+    if (front.get("melspectrogram_sha256") != MEL_SHA256
+            or front.get("embedding_model_sha256") != EMBEDDING_SHA256):
+        raise CommandModelError(f"command model {mpath} was trained on another front end")
+    if not wpath.is_file():
+        raise CommandModelError(f"command model weights missing: {wpath}")
+    if _sha256(wpath) != meta.get("weights_sha256"):
+        raise CommandModelError(f"command model weights {wpath} do not match the sha256 in "
+                                f"{mpath.name} (corrupt or replaced)")
+    try:
+        with np.load(wpath, allow_pickle=False) as z:
+            arrays = {k: np.asarray(z[k], dtype=np.float32) for k in z.files}
+    except Exception as exc:  # numpy raises ValueError/OSError/zipfile errors
+        raise CommandModelError(f"command model weights {wpath} unreadable: {exc}") from None
+    try:
+        classes = tuple(str(c) for c in meta["classes"])
+        canonical = {str(k): str(v) for k, v in meta["canonical"].items()}
+        thresholds = {str(k): float(v) for k, v in meta["thresholds"].items()}
+        n_layers = int(meta["n_layers"])
+        layers = tuple((arrays[f"w{i}"], arrays[f"b{i}"]) for i in range(n_layers))
+        mean, scale = arrays["mean"], arrays["scale"]
+    except (KeyError, TypeError, ValueError, AttributeError) as exc:
+        raise CommandModelError(f"command model {mpath}: missing or malformed {exc}") from None
+    intents = [c.split(":", 1)[1] for c in classes if c.startswith("wake:")]
+    problems = []
+    if mean.shape != (FEATURE_DIM,) or scale.shape != (FEATURE_DIM,) or np.any(scale <= 0):
+        problems.append("normalisation arrays")
+    dim = FEATURE_DIM
+    for i, (w, b) in enumerate(layers):
+        if w.ndim != 2 or w.shape[0] != dim or b.shape != (w.shape[1],):
+            problems.append(f"layer {i} shape")
+            break
+        dim = w.shape[1]
+    if dim != len(classes):
+        problems.append("output size vs classes")
+    if {NONE, WAKE_ONLY, WAKE_OTHER} - set(classes) or not intents:
+        problems.append("classes")
+    if set(canonical) != set(intents) or set(thresholds) != set(intents):
+        problems.append("canonical phrases / thresholds per intent")
+    if any(not (0.0 < t <= 1.0) for t in thresholds.values()):
+        problems.append("thresholds outside (0, 1]")
+    if not all(np.all(np.isfinite(a)) for a in arrays.values()):
+        problems.append("non-finite weights")
+    if problems:
+        raise CommandModelError(f"command model {mpath} is inconsistent: {', '.join(problems)}")
+    info = {k: v for k, v in meta.items() if k in ("training", "trained_at", "summary")}
+    return CommandModel(classes, canonical, thresholds, mean, scale, layers, info)

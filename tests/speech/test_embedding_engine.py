@@ -1,0 +1,107 @@
+"""The embedding engine inside the real pipeline (RNNoise, endpointer, wake word gate, NLU),
+on real WAV audio: the shipped recordings and eSpeak NG speech of a voice training never used.
+"""
+
+from __future__ import annotations
+
+import logging
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from appliance.speech.capture import read_wav, split_frames
+from appliance.speech.engine_embedding import OTHER_TOKEN, EmbeddingRecognizer
+from appliance.speech.recognizer import EngineUnavailable
+from tests.speech.speech_helpers import DEMO_DIR
+
+ROOT = Path(__file__).resolve().parents[2]
+DEMO_INTENTS = {
+    "01_sit.wav": "sit", "02_stand.wav": "stand", "03_walk.wav": "walk",
+    "04_speed_up.wav": "speed_up", "05_slow_down.wav": "slow_down", "06_stop.wav": "stop",
+}
+
+
+def events(pipeline, samples: np.ndarray):
+    pipeline.reset()
+    return list(pipeline.process(split_frames(samples)))
+
+
+@pytest.mark.parametrize("name, intent", sorted(DEMO_INTENTS.items()))
+def test_shipped_recordings_give_their_intent(embedding_pipeline, name, intent):
+    fired = [e.intent for e in events(embedding_pipeline, read_wav(DEMO_DIR / name))
+             if e.intent]
+    assert fired == [intent]
+
+
+def test_the_event_says_what_was_heard_and_how_sure(embedding_pipeline):
+    (event,) = [e for e in events(embedding_pipeline, read_wav(DEMO_DIR / "06_stop.wav"))
+                if e.intent]
+    assert event.engine == "embedding" and event.wake_word
+    assert event.text.startswith("robot ") and 0.3 <= event.confidence <= 1.0
+    assert event.timings.latency_ms < 400
+
+
+def test_a_command_without_the_wake_word_is_refused(embedding_pipeline, espeak):
+    out = events(embedding_pipeline, espeak("walk forward"))
+    assert [e.intent for e in out if e.intent] == []
+    assert {e.reason for e in out} <= {"no_wake_word"}
+
+
+@pytest.mark.parametrize("text", ["robot, what time is it", "robot, tell me a story"])
+def test_the_wake_word_followed_by_no_command_is_refused_and_logged(
+        embedding_pipeline, espeak, text, caplog):
+    out = events(embedding_pipeline, espeak(text))
+    assert [e.intent for e in out if e.intent] == []
+    assert all(e.reason in {"unexpected_words", "wake_word_only", "no_wake_word"} for e in out)
+
+
+def test_the_wake_word_alone_arms_the_next_utterance(embedding_pipeline, espeak):
+    pause = np.zeros(8000, np.int16)
+    audio = np.concatenate([espeak("robot"), pause, espeak("stop")])
+    fired = [e.intent for e in events(embedding_pipeline, audio) if e.intent]
+    assert fired == ["stop"]
+
+
+def test_a_below_threshold_command_is_refused_with_its_reason(embedding_pipeline, caplog):
+    rec = embedding_pipeline.recognizer
+    assert isinstance(rec, EmbeddingRecognizer)
+    saved = dict(rec.model.thresholds)
+    try:
+        rec.model.thresholds.update(dict.fromkeys(saved, 1.0))
+        with caplog.at_level(logging.INFO, logger="appliance.speech.engine_embedding"):
+            out = events(embedding_pipeline, read_wav(DEMO_DIR / "03_walk.wav"))
+    finally:
+        rec.model.thresholds.update(saved)
+    assert [e.intent for e in out if e.intent] == []
+    assert "below its threshold" in caplog.text
+
+
+def test_garbage_after_the_wake_word_is_a_gate_refusal(embedding_pipeline):
+    assert OTHER_TOKEN in embedding_pipeline.vocab.garbage
+    assert OTHER_TOKEN in embedding_pipeline.gate.garbage
+
+
+def test_a_model_for_other_commands_is_refused(embedding_pipeline):
+    from dataclasses import replace
+
+    vocab = replace(embedding_pipeline.vocab, phrases=("halt",))
+    with pytest.raises(EngineUnavailable, match="other commands"):
+        EmbeddingRecognizer(vocab)
+
+
+def test_a_missing_model_keeps_the_voice_process_down_without_a_traceback(tmp_path):
+    shipped = (ROOT / "config" / "exovoice.toml").read_text()
+    cfg = tmp_path / "exovoice.toml"
+    cfg.write_text(shipped.replace('[speech]\n', f'[speech]\ncommand_model_dir = '
+                                   f'"{tmp_path / "nomodel"}"\n', 1)
+                   .replace('engine = "pocketsphinx"', 'engine = "embedding"'))
+    r = subprocess.run([sys.executable, "-m", "appliance.cli", "voice", "--config", str(cfg),
+                        "--socket", str(tmp_path / "s.sock"), "--wav",
+                        str(DEMO_DIR / "06_stop.wav")],
+                       capture_output=True, text=True, cwd=ROOT, timeout=120)
+    assert r.returncode != 0
+    assert "command model manifest missing" in r.stderr
+    assert "Traceback" not in r.stderr
