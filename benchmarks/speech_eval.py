@@ -29,7 +29,13 @@ from appliance.speech.evalset import (
     generate_items,
     write_set,
 )
-from appliance.speech.evaluation import Summary, evaluate, format_table, read_manifest
+from appliance.speech.evaluation import (
+    Summary,
+    evaluate,
+    format_table,
+    per_voice,
+    read_manifest,
+)
 from appliance.speech.evaluation_runner import FileEvaluator
 from appliance.speech.pipeline import SpeechPipeline
 from appliance.speech.recognizer import EngineUnavailable
@@ -82,11 +88,16 @@ def headline(total: Summary, per: dict[str, Summary], trials) -> dict[str, float
 
     no_wake = [t for t in trials if t.row.intent is None and t.row.transcript
                and "robot" not in t.row.transcript.lower()]
+    after_wake = [t for t in trials if t.row.condition == "distractor_after_wake"]
     m = total.metrics()
     return {
         "ier_clean": ier(lambda c: c == "clean"),
         "ier_5db": ier(lambda c: c.endswith("_5dB")),
         "ier_noise_change": ier(lambda c: c.startswith("noise_change")),
+        "ier_fan_5db": ier(lambda c: c == "fan_5dB"),
+        "ier_babble_10db": ier(lambda c: c == "babble_10dB"),
+        "fa_after_wake": (sum(t.false_activation for t in after_wake) / len(after_wake)
+                          if after_wake else None),
         "false_activation_rate": m["false_activation_rate"],
         "fa_no_wake_word": (sum(t.false_activation for t in no_wake) / len(no_wake)
                             if no_wake else None),
@@ -101,7 +112,9 @@ def main() -> int:
     ap.add_argument("--out", type=Path, default=ROOT / "out" / "speech_evalset")
     ap.add_argument("--small", action="store_true", help="a third of the commands")
     ap.add_argument("--split", choices=("tune", "heldout", "both"), default="both")
-    ap.add_argument("--engines", default="pocketsphinx,vosk")
+    ap.add_argument("--engines", default="embedding,pocketsphinx,vosk")
+    ap.add_argument("--modes", default="",
+                    help="denoise modes to run (switch,on,off; default: all that apply)")
     ap.add_argument("--tables", action="store_true", help="print per-condition tables")
     args = ap.parse_args()
     core = pin_to_one_core()
@@ -110,7 +123,8 @@ def main() -> int:
     splits = ("tune", "heldout") if args.split == "both" else (args.split,)
     manifests = {s: ensure_set(args.out, s, args.small) for s in splits}
     header = (f"{'engine':13s} {'denoise':7s} {'split':8s} {'n':>4s} {'IERclean':>8s} "
-              f"{'IER5dB':>7s} {'IERchg':>7s} {'FA':>6s} {'FAnoWW':>6s} {'WER':>6s} "
+              f"{'IER5dB':>7s} {'fan5':>6s} {'bab10':>6s} {'IERchg':>7s} {'FA':>6s} "
+              f"{'FAnoWW':>6s} {'FAwake':>6s} {'WER':>6s} "
               f"{'p95ms':>6s} {'RTF':>6s}")
     rows = []
     for engine in args.engines.split(","):
@@ -124,6 +138,8 @@ def main() -> int:
         modes = {"on": (True, 0.0), "off": (False, 0.0)}
         if base.config.denoise.raw_min_snr_db > 0:
             modes = {"switch": (True, base.config.denoise.raw_min_snr_db), **modes}
+        if args.modes:
+            modes = {k: v for k, v in modes.items() if k in args.modes.split(",")}
         for mode, (enabled, raw_min_snr_db) in modes.items():
             cfg = base.config.replace(denoise=dataclasses.replace(
                 base.config.denoise, enabled=enabled, raw_min_snr_db=raw_min_snr_db))
@@ -133,20 +149,25 @@ def main() -> int:
                 total, per, trials = evaluate(read_manifest(manifest),
                                               FileEvaluator(pipeline).run)
                 h = headline(total, per, trials)
+                if engine == "embedding":
+                    h["wer"] = None  # it reports phrases, not the words that were said
 
                 def pct(v: float | None) -> str:
                     return "   -" if v is None else f"{100 * v:5.1f}%"
 
                 line = (f"{engine:13s} {mode:7s} {split:8s} "
                         f"{total.utterances:4d} {pct(h['ier_clean']):>8s} "
-                        f"{pct(h['ier_5db']):>7s} {pct(h['ier_noise_change']):>7s} "
+                        f"{pct(h['ier_5db']):>7s} {pct(h['ier_fan_5db']):>6s} "
+                        f"{pct(h['ier_babble_10db']):>6s} {pct(h['ier_noise_change']):>7s} "
                         f"{pct(h['false_activation_rate']):>6s} "
-                        f"{pct(h['fa_no_wake_word']):>6s} {pct(h['wer']):>6s} "
+                        f"{pct(h['fa_no_wake_word']):>6s} {pct(h['fa_after_wake']):>6s} "
+                        f"{pct(h['wer']):>6s} "
                         f"{h['latency_ms_p95'] or 0:6.0f} {h['rtf'] or 0:6.3f}")
                 rows.append(line)
                 print(line, f"({time.perf_counter() - t0:.0f} s)", flush=True)
                 if args.tables:
                     print(format_table(total, per))
+                    print(format_table(total, per_voice(trials)))
         rss = voice_process_rss_mb(engine)
         rows.append(f"{engine:13s} voice process peak RSS: "
                     f"{'n/a' if rss is None else f'{rss:.0f} MB'}")

@@ -70,6 +70,14 @@ echo "PROBE root_mount $(findmnt -n -o OPTIONS /)"
 echo "PROBE boot_mount $(findmnt -n -o OPTIONS /boot/firmware)"
 echo "PROBE log_mount $(findmnt -n -o OPTIONS /var/log)"
 echo "PROBE rundir $(stat -c '%a %U %G' /run/exovoice 2>&1)"
+# The default speech engine hears a shipped recording (the package's demo "robot stop"),
+# as the service user, with the card's config: the model and front end load on the Pi's
+# architecture and give the intent.
+wav=$(ls /opt/exovoice/venv/lib/python3*/site-packages/appliance/speech/data/demo/06_stop.wav \
+      2>/dev/null | head -1)
+heard=$(runuser -u exovoice -- /opt/exovoice/venv/bin/exovoice transcribe \
+        --config /boot/firmware/exovoice.toml "$wav" 2>&1 | tr '\n' ' ')
+echo "PROBE heard_demo $heard"
 echo "PROBE failed $(systemctl --failed --no-legend --plain | awk '{print $1}' | tr '\n' ' ')"
 ip -br link | sed 's/^/PROBE link /'
 journalctl -b --no-pager -o short-monotonic -u exovoice-config -u exovoice-motion \
@@ -222,6 +230,9 @@ def check_good_boot(b: Boot, r: Results) -> None:
     r.check(first(b, "motion_affinity") == "3", "motion process pinned to CPU 3",
             first(b, "motion_affinity"))
     r.check(first(b, "motion_user") == "exovoice", "motion process runs as user exovoice")
+    heard = first(b, "heard_demo")
+    r.check('"intent": "stop"' in heard, "the default speech engine hears the shipped "
+            "'robot stop' recording as stop", heard[:300])
     r.check(first(b, "root_mount").startswith("ro"), "root file system is read-only",
             first(b, "root_mount"))
     r.check(first(b, "boot_mount").startswith("ro"), "boot partition is read-only",

@@ -116,6 +116,7 @@ def cmd_eval_speech(args: argparse.Namespace) -> int:
         det_points,
         evaluate,
         format_table,
+        per_intent,
         per_voice,
         plot_det,
         read_manifest,
@@ -144,6 +145,8 @@ def cmd_eval_speech(args: argparse.Namespace) -> int:
                else f"denoised, raw above {dn.raw_min_snr_db:g} dB over the background")
     print(f"engine {pipeline.engine}, {denoise}, {len(rows)} files")
     print(format_table(total, per_condition))
+    print()
+    print(format_table(total, per_intent(trials)).replace("condition", "intent   ", 1))
     voices = per_voice(trials)
     if voices:
         print()

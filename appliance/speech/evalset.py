@@ -3,14 +3,16 @@ and distractors, with a manifest for ``exovoice eval-speech``.
 
     python -m appliance.speech.evalset OUT_DIR [--split tune|heldout|all] [--small]
 
-Voices come from eSpeak NG (formant synthesis, several accents and speeds) and Flite
-(statistical voices, closer to natural speech), both Debian packages. Voices and noises are
-split: ``tune`` is what parameters were chosen on, ``heldout`` is never used for tuning, so the
-report can say how the system does on voices and noise it was not adjusted to.
+Voices are split by whole voice and whole synthesizer (docs/speech.md, "The splits"):
+``tune`` holds voices of the synthesizers the embedding engine was trained on (eSpeak NG,
+MBROLA, Festival, RHVoice) that training never used, and is what thresholds and parameters
+are chosen on; ``heldout`` holds Flite and SVOX Pico, synthesizers neither training nor tuning
+ever heard. Reserved acceptance voices are refused by ``tts.Voice``.
 
 Noises are synthesised here (no data download): "fan" is low-pass-shaped noise with blade-rate
 harmonics and slow wobble; "babble" is several TTS talkers saying neutral sentences at once;
-"hum" (held-out) is mains hum with brown noise; "white" (held-out) is white noise.
+"hum" (held-out) is mains hum with brown noise; "white" is white noise. Near misses are
+non-commands said after the wake word (condition ``distractor_after_wake``).
 The mix SNR is set from the speech's active level (frames within 30 dB of its loudest).
 """
 
@@ -253,7 +255,11 @@ def write_set(out_dir: Path, items: Iterator[Item]) -> Path:
 
 
 def tools_available() -> bool:
-    return shutil.which("espeak-ng") is not None and shutil.which("flite") is not None
+    """Every synthesizer of both splits is installed (``make speech-tts-deps``)."""
+    from appliance.speech.tts import SYNTHESIZERS
+
+    engines = {v.engine for v in (*TUNE_VOICES, *HELDOUT_VOICES)}
+    return all(shutil.which(SYNTHESIZERS[e][0]) is not None for e in engines)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -185,6 +185,15 @@ def per_voice(trials: Iterable[TrialResult]) -> dict[str, Summary]:
     return out
 
 
+def per_intent(trials: Iterable[TrialResult]) -> dict[str, Summary]:
+    """Command files by the intent they should give ("stop" must be the best heard)."""
+    out: dict[str, Summary] = {}
+    for t in trials:
+        if t.row.intent is not None:
+            out.setdefault(t.row.intent, Summary()).add(t)
+    return out
+
+
 def det_points(trials: Iterable[TrialResult], steps: int = 100
                ) -> list[tuple[float, float, float]]:
     """(threshold, false-accept rate, false-reject rate) over a common threshold on the

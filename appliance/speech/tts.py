@@ -93,7 +93,10 @@ def synthesize(voice: Voice, text: str, tmp: Path) -> np.ndarray:
     out = tmp / f"tts-{voice.engine}.wav"
     cmd, stdin = _command(voice, text, out)
     try:
-        r = subprocess.run(cmd, input=stdin, capture_output=True, text=True, timeout=60)
+        r = subprocess.run(cmd, input=stdin, capture_output=True, text=True, timeout=300)
+    except subprocess.TimeoutExpired:
+        raise SynthesizerMissing(f"{voice.engine} voice {voice.name!r} gave no audio for "
+                                 f"{text!r} within 300 s") from None
     except FileNotFoundError:
         program, package = SYNTHESIZERS[voice.engine]
         raise SynthesizerMissing(f"{program} not found; install it: apt-get install {package}"
