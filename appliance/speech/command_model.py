@@ -19,7 +19,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -27,12 +27,16 @@ import numpy as np
 
 from appliance.speech.speech_embedding import EMBEDDING_DIM, EMBEDDING_SHA256, MEL_SHA256
 
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
 SHIPPED_MODEL_DIR = Path(__file__).resolve().parent / "data" / "command_model"
 WEIGHTS_NAME = "command_model.npz"
 MANIFEST_NAME = "command_model.json"
 N_SEGMENTS = 4
 FEATURE_DIM = EMBEDDING_DIM * (N_SEGMENTS + 2) + 1
+#: The wake word verifier reads only the first time segment and the length: whatever is said
+#: after "robot" cannot make it hear "robot" (the phrase head alone heard "walk forward" as
+#: "robot, walk forward" on voices it had not been trained on).
+WAKE_FEATURES = np.r_[0:EMBEDDING_DIM, FEATURE_DIM - 1]
 
 #: Classes other than ``wake:<intent>`` and ``bare:<intent>``.
 NONE = "none"  # speech without the wake word that is no command, or not speech
@@ -82,18 +86,29 @@ class CommandModel:
     scale: np.ndarray
     layers: tuple[tuple[np.ndarray, np.ndarray], ...]  # (W, b) per layer, ReLU between
     info: dict[str, Any]
+    #: The wake word verifier: its own normalisation and layers over ``WAKE_FEATURES``, one
+    #: output (logit of "the utterance starts with the wake word"), and its threshold.
+    wake_mean: np.ndarray = field(default_factory=lambda: np.zeros(len(WAKE_FEATURES)))
+    wake_scale: np.ndarray = field(default_factory=lambda: np.ones(len(WAKE_FEATURES)))
+    wake_layers: tuple[tuple[np.ndarray, np.ndarray], ...] = ()
+    wake_threshold: float = 0.5
 
     @property
     def intents(self) -> tuple[str, ...]:
         return tuple(c.split(":", 1)[1] for c in self.classes if c.startswith("wake:"))
 
+    def wake_probability(self, features: np.ndarray) -> np.ndarray | float:
+        """P(the utterance starts with the wake word), from the verifier alone."""
+        x = ((np.atleast_2d(features).astype(np.float32)[:, WAKE_FEATURES] - self.wake_mean)
+             / self.wake_scale)
+        x = _forward(x, self.wake_layers)
+        p = 1.0 / (1.0 + np.exp(-np.clip(x[:, -1], -50.0, 50.0)))
+        return float(p[0]) if np.ndim(features) == 1 else p
+
     def probabilities(self, features: np.ndarray) -> np.ndarray:
         """Class probabilities of pooled features (one vector or a batch)."""
         x = (np.atleast_2d(features).astype(np.float32) - self.mean) / self.scale
-        for i, (w, b) in enumerate(self.layers):
-            x = x @ w + b
-            if i < len(self.layers) - 1:
-                x = np.maximum(x, 0.0)
+        x = _forward(x, self.layers)
         x = x - x.max(axis=1, keepdims=True)
         p = np.exp(x)
         p /= p.sum(axis=1, keepdims=True)
@@ -102,10 +117,15 @@ class CommandModel:
     def save(self, directory: Path) -> Path:
         """Write weights and manifest; the manifest records the weights' sha256."""
         directory.mkdir(parents=True, exist_ok=True)
-        arrays: dict[str, np.ndarray] = {"mean": self.mean, "scale": self.scale}
+        arrays: dict[str, np.ndarray] = {"mean": self.mean, "scale": self.scale,
+                                         "wake_mean": self.wake_mean,
+                                         "wake_scale": self.wake_scale}
         for i, (w, b) in enumerate(self.layers):
             arrays[f"w{i}"] = w.astype(np.float32)
             arrays[f"b{i}"] = b.astype(np.float32)
+        for i, (w, b) in enumerate(self.wake_layers):
+            arrays[f"wake_w{i}"] = w.astype(np.float32)
+            arrays[f"wake_b{i}"] = b.astype(np.float32)
         weights = directory / WEIGHTS_NAME
         np.savez(weights, **arrays)  # type: ignore[arg-type]
         manifest = {
@@ -114,6 +134,8 @@ class CommandModel:
             "canonical": self.canonical,
             "thresholds": self.thresholds,
             "n_layers": len(self.layers),
+            "n_wake_layers": len(self.wake_layers),
+            "wake_threshold": self.wake_threshold,
             "feature_dim": FEATURE_DIM,
             "weights_sha256": _sha256(weights),
             "front_end": {"melspectrogram_sha256": MEL_SHA256,
@@ -163,6 +185,11 @@ def load_command_model(directory: Path | None = None) -> CommandModel:
         n_layers = int(meta["n_layers"])
         layers = tuple((arrays[f"w{i}"], arrays[f"b{i}"]) for i in range(n_layers))
         mean, scale = arrays["mean"], arrays["scale"]
+        n_wake = int(meta["n_wake_layers"])
+        wake_layers = tuple((arrays[f"wake_w{i}"], arrays[f"wake_b{i}"])
+                            for i in range(n_wake))
+        wake_mean, wake_scale = arrays["wake_mean"], arrays["wake_scale"]
+        wake_threshold = float(meta["wake_threshold"])
     except (KeyError, TypeError, ValueError, AttributeError) as exc:
         raise CommandModelError(f"command model {mpath}: missing or malformed {exc}") from None
     intents = [c.split(":", 1)[1] for c in classes if c.startswith("wake:")]
@@ -177,6 +204,17 @@ def load_command_model(directory: Path | None = None) -> CommandModel:
         dim = w.shape[1]
     if dim != len(classes):
         problems.append("output size vs classes")
+    dim = len(WAKE_FEATURES)
+    for i, (w, b) in enumerate(wake_layers):
+        if w.ndim != 2 or w.shape[0] != dim or b.shape != (w.shape[1],):
+            problems.append(f"wake layer {i} shape")
+            break
+        dim = w.shape[1]
+    if not wake_layers or dim != 1 or wake_mean.shape != (len(WAKE_FEATURES),) or \
+            wake_scale.shape != (len(WAKE_FEATURES),) or np.any(wake_scale <= 0):
+        problems.append("wake word verifier")
+    if not 0.0 < wake_threshold < 1.0:
+        problems.append("wake threshold outside (0, 1)")
     if {NONE, WAKE_ONLY, WAKE_OTHER} - set(classes) or not intents:
         problems.append("classes")
     if set(canonical) != set(intents) or set(thresholds) != set(intents):
@@ -188,4 +226,13 @@ def load_command_model(directory: Path | None = None) -> CommandModel:
     if problems:
         raise CommandModelError(f"command model {mpath} is inconsistent: {', '.join(problems)}")
     info = {k: v for k, v in meta.items() if k in ("training", "trained_at", "summary")}
-    return CommandModel(classes, canonical, thresholds, mean, scale, layers, info)
+    return CommandModel(classes, canonical, thresholds, mean, scale, layers, info,
+                        wake_mean, wake_scale, wake_layers, wake_threshold)
+
+
+def _forward(x: np.ndarray, layers: tuple[tuple[np.ndarray, np.ndarray], ...]) -> np.ndarray:
+    for i, (w, b) in enumerate(layers):
+        x = x @ w + b
+        if i < len(layers) - 1:
+            x = np.maximum(x, 0.0)
+    return x

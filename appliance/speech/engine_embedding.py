@@ -100,19 +100,30 @@ class EmbeddingRecognizer:
         if len(emb) == 0:
             decision = Decision(NONE, 1.0, ())
         else:
-            p = self.model.probabilities(pool_features(emb))
+            feats = pool_features(emb)
+            p = self.model.probabilities(feats)
             k = int(np.argmax(p))
-            decision = self._words_for(self.model.classes[k], float(p[k]), p)
+            decision = self._words_for(self.model.classes[k], float(p[k]),
+                                       float(self.model.wake_probability(feats)))
         self._cache = (len(emb), decision)
         return decision
 
-    def _words_for(self, label: str, prob: float, p: np.ndarray) -> Decision:
+    def _words_for(self, label: str, prob: float, p_wake: float) -> Decision:
         m = self.model
         if label.startswith("wake:"):
             intent = label.split(":", 1)[1]
             if prob < m.thresholds[intent]:
                 return Decision(label, prob, ())
-            return Decision(label, prob, (*self._wake, *normalize_words(m.canonical[intent])))
+            command = tuple(normalize_words(m.canonical[intent]))
+            if p_wake < m.wake_threshold:
+                # The command also needs the wake word verifier, which hears only the start
+                # of the utterance; without it the command reads as said without the wake
+                # word (the gate refuses it unless "robot" alone armed it just before).
+                log.info("speech: embedding engine heard %s at p=%.2f but the wake word "
+                         "verifier only p=%.2f (< %.2f): no wake word", label, prob, p_wake,
+                         m.wake_threshold)
+                return Decision(label, prob, command)
+            return Decision(label, prob, (*self._wake, *command))
         if label.startswith("bare:"):
             intent = label.split(":", 1)[1]
             return Decision(label, prob, tuple(normalize_words(m.canonical[intent])))

@@ -6,6 +6,7 @@ a model that silently gives other answers."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import shutil
 from pathlib import Path
@@ -45,6 +46,8 @@ def test_the_shipped_model_loads_with_its_checksums_and_manifest():
     assert (SHIPPED_MODEL_DIR / info["manifest"]).is_file()
     p = m.probabilities(np.zeros(FEATURE_DIM, np.float32))
     assert p.shape == (len(m.classes),) and abs(float(p.sum()) - 1.0) < 1e-5
+    assert 0.0 <= m.wake_probability(np.zeros(FEATURE_DIM, np.float32)) <= 1.0
+    assert 0.5 <= m.wake_threshold < 1.0
 
 
 def test_commands_that_start_a_motion_need_at_least_the_confidence_of_stop():
@@ -70,6 +73,8 @@ def test_corrupt_weights_are_refused(model_copy):
     (lambda m: m.pop("thresholds"), "malformed"),
     (lambda m: m["thresholds"].update(walk=0.0), "thresholds outside"),
     (lambda m: m["classes"].pop(), "inconsistent"),
+    (lambda m: m.update(wake_threshold=1.5), "wake threshold"),
+    (lambda m: m.update(n_wake_layers=0), "wake word verifier"),
 ])
 def test_a_manifest_of_another_version_or_shape_is_refused(model_copy, change, message):
     path = model_copy / MANIFEST_NAME
@@ -91,11 +96,19 @@ def test_missing_or_unreadable_files_name_the_file(tmp_path, model_copy):
 def test_weights_of_the_wrong_shape_are_refused_even_with_a_matching_checksum(model_copy):
     m = load_command_model(model_copy)
     w0, b0 = m.layers[0]
-    broken = type(m)(m.classes, m.canonical, m.thresholds, m.mean, m.scale,
-                     ((w0[:-1], b0), *m.layers[1:]), m.info)
+    broken = dataclasses.replace(m, layers=((w0[:-1], b0), *m.layers[1:]))
     broken.save(model_copy)
     with pytest.raises(CommandModelError, match="layer 0 shape"):
         load_command_model(model_copy)
+
+
+def test_the_wake_verifier_reads_only_the_start_of_the_utterance():
+    m = load_command_model()
+    rng = np.random.default_rng(1)
+    f = rng.standard_normal(FEATURE_DIM).astype(np.float32)
+    g = f.copy()
+    g[96:-1] = rng.standard_normal(FEATURE_DIM - 97)  # other words after the start
+    assert m.wake_probability(f) == m.wake_probability(g)
 
 
 def test_pooled_features_keep_order_and_length():

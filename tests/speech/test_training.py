@@ -4,6 +4,7 @@ hour into a retraining."""
 
 from __future__ import annotations
 
+import dataclasses
 import random
 import shutil
 
@@ -14,7 +15,13 @@ from appliance.speech import evalset
 from appliance.speech.command_model import NONE, WAKE_OTHER, CommandModel, load_command_model
 from appliance.speech.nlu import default_dataset_path, load_dataset
 from appliance.speech.training import augment
-from appliance.speech.training.__main__ import canonical_phrases, choose_thresholds, fit
+from appliance.speech.training.__main__ import (
+    canonical_phrases,
+    choose_thresholds,
+    choose_wake_threshold,
+    fit,
+    fit_wake_verifier,
+)
 from appliance.speech.training.corpus import EVERYDAY, sample_utterances
 from appliance.speech.training.data import TRAIN_VOICES, build_features
 from appliance.speech.tts import SynthesizerMissing, Voice, check_installed, is_reserved
@@ -101,13 +108,15 @@ def test_generation_training_thresholds_and_export_round_trip(tmp_path):
     mean, scale, layers = fit(x, labels, classes, seed=5)
     model = CommandModel(tuple(classes), canonical_phrases(INTENTS),
                          dict.fromkeys(sorted(INTENTS), 0.5), mean, scale, layers,
-                         {"training": {"wake_word": "robot"}})
+                         {"training": {"wake_word": "robot"}}, *fit_wake_verifier(x, labels, 5))
+    model = dataclasses.replace(model, wake_threshold=choose_wake_threshold(model, x, labels))
     thresholds, _report = choose_thresholds(model, x, labels)
     assert set(thresholds) == set(INTENTS) and all(0.3 <= t <= 0.99 for t in
                                                    thresholds.values())
-    model = CommandModel(model.classes, model.canonical, thresholds, mean, scale, layers,
-                         model.info)
+    model = dataclasses.replace(model, thresholds=thresholds)
     model.save(tmp_path)
     loaded = load_command_model(tmp_path)
     np.testing.assert_allclose(loaded.probabilities(x[:5]), model.probabilities(x[:5]),
+                               rtol=1e-5)
+    np.testing.assert_allclose(loaded.wake_probability(x[:5]), model.wake_probability(x[:5]),
                                rtol=1e-5)

@@ -9,10 +9,13 @@
    embedding features by the appliance's own front end.
 2. The same for the evaluation set's ``tune`` voices (other voices of the same synthesizers).
 3. A one-hidden-layer network (scikit-learn, fixed seed) learns the classes from (1).
-4. Per intent, the threshold is the lowest probability at which the tune voices' non-commands
+4. A wake word verifier (a small binary head over the first time segment only) learns whether
+   the utterance starts with the wake word; its threshold lets at most 5 % of the tune
+   voices' utterances without it through.
+5. Per intent, the threshold is the lowest probability at which the tune voices' non-commands
    fire that intent at most ``--max-fa`` of the time (stricter for commands that start a
    motion than for "stop", which must be the most reliably heard).
-5. Weights, manifest (with checksums) and the gzipped training manifest go into the package.
+6. Weights, manifest (with checksums) and the gzipped training manifest go into the package.
 
 Deterministic for a seed: the same voices, texts, rates, noises and initial weights.
 """
@@ -21,6 +24,7 @@ from __future__ import annotations
 
 import argparse
 import collections
+import dataclasses
 import gzip
 import hashlib
 import json
@@ -36,6 +40,7 @@ from appliance.speech.command_model import (
     FEATURE_DIM,
     NONE,
     SHIPPED_MODEL_DIR,
+    WAKE_FEATURES,
     WAKE_ONLY,
     WAKE_OTHER,
     CommandModel,
@@ -50,6 +55,8 @@ STOP_MAX_FA = 0.01
 MOTION_MIN_THRESHOLD = 0.5
 STOP_MIN_THRESHOLD = 0.3
 HIDDEN_UNITS = 256
+WAKE_HIDDEN_UNITS = 64
+WAKE_MAX_FA = 0.05
 
 
 def canonical_phrases(intents: dict[str, list[str]], max_words: int = 2) -> dict[str, str]:
@@ -88,11 +95,42 @@ def fit(x: np.ndarray, labels: list[str], classes: list[str], seed: int
     return mean.astype(np.float32), scale.astype(np.float32), layers
 
 
+def fit_wake_verifier(x: np.ndarray, labels: list[str], seed: int
+                      ) -> tuple[np.ndarray, np.ndarray, tuple[tuple[np.ndarray, np.ndarray], ...]]:
+    """A binary head over the first time segment only: does the utterance start with the
+    wake word (wake:*, wake_only, wake_other) or not (bare commands, none)."""
+    from sklearn.neural_network import MLPClassifier
+
+    xw = x[:, WAKE_FEATURES]
+    mean = xw.mean(axis=0)
+    scale = xw.std(axis=0) + 1e-3
+    y = np.array([lab.startswith("wake") for lab in labels])
+    clf = MLPClassifier(hidden_layer_sizes=(WAKE_HIDDEN_UNITS,), alpha=1.0, max_iter=30,
+                        random_state=seed)
+    clf.fit((xw - mean) / scale, y)
+    layers = tuple((w.astype(np.float32), b.astype(np.float32))
+                   for w, b in zip(clf.coefs_, clf.intercepts_, strict=True))
+    return mean.astype(np.float32), scale.astype(np.float32), layers
+
+
+def choose_wake_threshold(model: CommandModel, x: np.ndarray, labels: list[str]) -> float:
+    """The lowest verifier threshold that lets at most ``WAKE_MAX_FA`` of the tune voices'
+    utterances without the wake word through (on its own, before the phrase head)."""
+    pw = np.asarray(model.wake_probability(x))
+    no_wake = np.array([not lab.startswith("wake") for lab in labels])
+    for t in np.round(np.arange(0.5, 0.991, 0.01), 2):
+        if (pw[no_wake] >= t).mean() <= WAKE_MAX_FA:
+            return float(t)
+    return 0.99
+
+
 def choose_thresholds(model: CommandModel, x: np.ndarray, labels: list[str]
                       ) -> tuple[dict[str, float], dict[str, dict[str, float]]]:
-    """Per intent: the lowest threshold meeting its false-accept budget on the tune voices."""
+    """Per intent: the lowest threshold meeting its false-accept budget on the tune voices
+    (with the wake word verifier applied, as the engine applies it)."""
     p = model.probabilities(x)
     top = p.argmax(axis=1)
+    verified = np.asarray(model.wake_probability(x)) >= model.wake_threshold
     grid = np.round(np.arange(0.30, 0.991, 0.01), 2)
     thresholds: dict[str, float] = {}
     report: dict[str, dict[str, float]] = {}
@@ -107,11 +145,11 @@ def choose_thresholds(model: CommandModel, x: np.ndarray, labels: list[str]
         for t in grid:
             if t < floor:
                 continue
-            fires = (top == k) & (p[:, k] >= t)
+            fires = (top == k) & (p[:, k] >= t) & verified
             if fires[negative].mean() <= budget:
                 chosen = float(t)
                 break
-        fires = (top == k) & (p[:, k] >= chosen)
+        fires = (top == k) & (p[:, k] >= chosen) & verified
         thresholds[intent] = chosen
         report[intent] = {"threshold": chosen, "recall": round(float(fires[pos].mean()), 4),
                           "false_accepts": round(float(fires[negative].mean()), 5)}
@@ -167,8 +205,12 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     t_feat = time.monotonic() - t0
     mean, scale, layers = fit(x, labels, classes, args.seed)
+    wake_fit = fit_wake_verifier(x, labels, args.seed)
     draft = CommandModel(tuple(classes), canonical_phrases(intents),
-                         dict.fromkeys(sorted(intents), 0.5), mean, scale, layers, {})
+                         dict.fromkeys(sorted(intents), 0.5), mean, scale, layers, {},
+                         *wake_fit, 0.5)
+    wake_threshold = choose_wake_threshold(draft, xt, tune_labels)
+    draft = dataclasses.replace(draft, wake_threshold=wake_threshold)
     thresholds, report = choose_thresholds(draft, xt, tune_labels)
     train_acc = float(np.mean(draft.probabilities(x).argmax(1)
                               == np.array([classes.index(lab) for lab in labels])))
@@ -188,6 +230,7 @@ def main(argv: list[str] | None = None) -> int:
                               .items())),
         "train_accuracy": round(train_acc, 4), "tune_accuracy": round(tune_acc, 4),
         "thresholds_on_tune": report,
+        "wake_threshold_on_tune": wake_threshold,
         "feature_seconds": round(t_feat), "total_seconds": round(time.monotonic() - t0),
     }
     training = {
@@ -199,8 +242,8 @@ def main(argv: list[str] | None = None) -> int:
         "manifest": manifest_gz.name,
         "manifest_sha256": hashlib.sha256(manifest_gz.read_bytes()).hexdigest(),
     }
-    model = CommandModel(tuple(classes), draft.canonical, thresholds, mean, scale, layers,
-                         {"training": training, "summary": summary})
+    model = dataclasses.replace(draft, thresholds=thresholds,
+                                info={"training": training, "summary": summary})
     path = model.save(args.model_dir)
     print(json.dumps(summary, indent=1))
     print(f"wrote {path} ({time.monotonic() - t0:.0f} s in all)")
