@@ -1,6 +1,7 @@
 # Speech pipeline (docs/speech.md).
 #   make speech-test          the speech unit and pipeline tests (part of `make test`)
 #   make speech-evalset       generate the evaluation set into out/speech_evalset/{tune,heldout}
+#                             (its voices need `make speech-tts-deps`: MBROLA, Festival, RHVoice, Pico)
 #   make speech-bench         IER/false activations/latency/RTF/RSS per engine, +- denoising
 #   make speech-noise-change  the quiet -> fan noise step (the paper's open problem)
 .PHONY: speech-test speech-evalset speech-bench speech-noise-change
