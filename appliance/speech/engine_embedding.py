@@ -4,7 +4,8 @@ It speaks the same ``Recognizer`` interface as the grammar decoders, so the wake
 the NLU, the endpointer and the evaluation treat it like them: its "transcript" is the
 phrase the model heard, in words the NLU maps back to the intent:
 
-- ``wake:<intent>`` above that intent's threshold -> "robot <canonical phrase>";
+- ``wake:<intent>`` above that intent's threshold, with the wake word verifier agreeing ->
+  "robot <canonical phrase>"; the verifier disagreeing -> the phrase without the wake word;
 - ``bare:<intent>`` -> "<canonical phrase>" without the wake word (the gate refuses it,
   unless "robot" alone armed it just before);
 - ``wake_only`` -> "robot" (arms the gate);
