@@ -95,18 +95,19 @@ class EmbeddingRecognizer:
 
     def decide(self) -> Decision:
         """Classify everything fed since ``start`` (cached per embedding count)."""
-        emb = self.embedder.embeddings
-        if self._cache is not None and self._cache[0] == len(emb):
+        # Asked on every pause frame: classify only when an 80 ms step added an embedding.
+        n = self.embedder.count
+        if self._cache is not None and self._cache[0] == n:
             return self._cache[1]
-        if len(emb) == 0:
+        if n == 0:
             decision = Decision(NONE, 1.0, ())
         else:
-            feats = pool_features(emb)
+            feats = pool_features(self.embedder.embeddings)
             p = self.model.probabilities(feats)
             k = int(np.argmax(p))
             decision = self._words_for(self.model.classes[k], float(p[k]),
                                        float(self.model.wake_probability(feats)))
-        self._cache = (len(emb), decision)
+        self._cache = (n, decision)
         return decision
 
     def _words_for(self, label: str, prob: float, p_wake: float) -> Decision:
