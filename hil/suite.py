@@ -11,12 +11,14 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import subprocess
 import sys
 import time
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TextIO
 
 IN_VM_ENV = "EXOVOICE_IN_VM"  # "1" inside the guest (set by hil.vm)
 LISTING_ENV = "EXOVOICE_HIL_LIST"  # "1" while the host lists the inside tests
@@ -149,7 +151,62 @@ def measurements_report() -> list[str]:
     return [f"{m.name}: {m.value:.4g} {m.unit}   ({m.nodeid})" for m in _measurements]
 
 
-def run_suite_in_vm(selected: Sequence[str], job_dir: Path, log_path: Path) -> SuiteRun:
+# One line of ``pytest -v`` inside the guest: "hil/inside/test_x.py::test_y PASSED  [ 10%]".
+_VERBOSE_RESULT = re.compile(r"(hil/inside/\S+::\S+) (PASSED|FAILED|SKIPPED|ERROR|XFAIL|XPASS)")
+
+
+class ProgressEcho:
+    """The console log file, plus one progress line per VM phase and per finished test.
+
+    Why: the whole VM suite takes most of ``make test``'s time; without this the terminal
+    shows nothing for a quarter of an hour while the console goes only to the log file.
+    ``report`` receives each progress line (the fixture prints it past pytest's capture).
+    """
+
+    def __init__(self, log: TextIO, report: Callable[[str], None], expected: int) -> None:
+        self._log = log
+        self._report = report
+        self._expected = expected
+        self._started = time.monotonic()
+        self._pending = ""
+        self._booted = False
+        self.done = 0
+
+    def _say(self, text: str) -> None:
+        elapsed = int(time.monotonic() - self._started)
+        self._report(f"[vcan VM {elapsed // 60:02d}:{elapsed % 60:02d}] {text}")
+
+    def start(self) -> None:
+        self._say(f"booting the VM under QEMU, then {self._expected} tests inside it "
+                  f"(console log: {self._log.name})")
+
+    def write(self, text: str) -> int:
+        self._log.write(text)
+        self._pending += text
+        *lines, self._pending = self._pending.split("\n")
+        for line in lines:
+            self._line(line)
+        return len(text)
+
+    def flush(self) -> None:
+        self._log.flush()
+
+    def _line(self, line: str) -> None:
+        from hil.vm import COMMAND_STARTED_MARKER
+
+        if not self._booted and COMMAND_STARTED_MARKER in line:
+            self._booted = True
+            self._say("booted; the tests are running")
+            return
+        match = _VERBOSE_RESULT.search(line)
+        if match:
+            self.done += 1
+            self._say(f"{self.done}/{self._expected} {match.group(2)} {match.group(1)}")
+
+
+def run_suite_in_vm(selected: Sequence[str], job_dir: Path, log_path: Path,
+                    report: Callable[[str], None] | None = None,
+                    expected: int = 0) -> SuiteRun:
     """Boot one VM and run the selected in-VM tests; never raises for a VM that misbehaves."""
     from hil.vm import VmError, VmSettings, prepare, run_in_vm
 
@@ -160,7 +217,9 @@ def run_suite_in_vm(selected: Sequence[str], job_dir: Path, log_path: Path) -> S
         "-o", "addopts=", "--rootdir", str(PROJECT_DIR), *selected,
     ]  # fmt: skip
     vm = prepare()
-    echo = log_path.open("w")
+    log = log_path.open("w")
+    echo = ProgressEcho(log, report or (lambda _line: None), expected)
+    echo.start()
     try:
         started = time.monotonic()
         result = run_in_vm(
@@ -170,12 +229,12 @@ def run_suite_in_vm(selected: Sequence[str], job_dir: Path, log_path: Path) -> S
             env={RESULTS_ENV: str(results)},
             settings=VmSettings(timeout_s=SUITE_TIMEOUT_S),
             job_dir=job_dir,
-            echo=echo,
+            echo=echo,  # type: ignore[arg-type]  # file-like: write and flush
         )
     except VmError as exc:
         return SuiteRun(None, error=str(exc), wall_s=time.monotonic() - started)
     finally:
-        echo.close()
+        log.close()
     lines = results.read_text().splitlines() if results.is_file() else []
     run = SuiteRun(result.exit_code, parse_results(lines), parse_measurements(lines),
                    result.console, result.boot_s, result.wall_s)

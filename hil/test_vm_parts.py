@@ -15,8 +15,8 @@ import pytest
 from hil.initramfs import NewcArchive, parse_modules_dep, resolve_load_order
 from hil.kernel import extract_vmlinux
 from hil.prerequisites import VmUnavailable, is_static_elf
-from hil.suite import parse_results
-from hil.vm import command_script
+from hil.suite import ProgressEcho, parse_results
+from hil.vm import COMMAND_STARTED_MARKER, command_script
 
 MODULES_DEP = """\
 kernel/fs/netfs/netfs.ko:
@@ -168,3 +168,27 @@ def test_vm_config_changes_only_the_named_lines() -> None:
     assert len(patched.splitlines()) == len(shipped.splitlines())
     with pytest.raises(KeyError, match="no_such_key"):
         patched_config_text(shipped, {"can.no_such_key": 1})
+
+
+def test_progress_echo_reports_boot_and_each_result_and_keeps_the_whole_log(
+    tmp_path: Path,
+) -> None:
+    seen: list[str] = []
+    log_path = tmp_path / "console.log"
+    with log_path.open("w") as log:
+        echo = ProgressEcho(log, seen.append, expected=2)
+        echo.start()
+        # Console output arrives in arbitrary pieces, lines split across writes.
+        for piece in ["[    1.0] virtio: ok\n", COMMAND_STARTED_MARKER[:5],
+                      COMMAND_STARTED_MARKER[5:] + "\nhil/inside/test_a.py::test_one ",
+                      "PASSED   [ 50%]\n", "hil/inside/test_a.py::test_two[x] FAILED [100%]",
+                      "\n"]:
+            echo.write(piece)
+        echo.flush()
+    assert len(seen) == 4
+    assert "booting" in seen[0] and "2 tests" in seen[0]
+    assert "booted" in seen[1]
+    assert seen[2].endswith("1/2 PASSED hil/inside/test_a.py::test_one")
+    assert seen[3].endswith("2/2 FAILED hil/inside/test_a.py::test_two[x]")
+    assert all(line.startswith("[vcan VM 00:0") for line in seen)
+    assert log_path.read_text().count("\n") == 4

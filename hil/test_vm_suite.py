@@ -36,8 +36,19 @@ def vm_suite(
     job_dir = tmp_path_factory.mktemp("hil-job")
     log_path = suite.PROJECT_DIR / "hil" / ".cache" / "last-vm-console.log"
     log_path.parent.mkdir(parents=True, exist_ok=True)
+    reporter = request.config.pluginmanager.getplugin("terminalreporter")
+    capture = request.config.pluginmanager.getplugin("capturemanager")
+
+    def report(line: str) -> None:
+        # Past pytest's output capture, so the terminal shows the VM's progress as it happens.
+        if reporter is None or capture is None:
+            return
+        with capture.global_and_fixture_disabled():
+            reporter.write_line(line)
+
+    expected = len(INSIDE_TESTS) if selected == [suite.INSIDE_DIR] else len(selected)
     try:
-        return suite.run_suite_in_vm(selected, job_dir, log_path)
+        return suite.run_suite_in_vm(selected, job_dir, log_path, report, expected)
     except VmUnavailable as exc:
         reason = str(exc)
         suite.note_unavailable(reason)

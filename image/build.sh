@@ -29,7 +29,7 @@ WORK=${WORK:-$REPO/build/image}
 DIST=${DIST:-$REPO/dist}
 VOSK_MODEL=${VOSK_MODEL:-}
 VOSK_MODEL_SHA256=${VOSK_MODEL_SHA256:-}
-VERSION=${VERSION:-$("$PY" -c 'import tomllib; print(tomllib.load(open("pyproject.toml", "rb"))["project"]["version"])')}
+VERSION=${VERSION:-$(sed -n 's/^__version__ = "\(.*\)"/\1/p' "$REPO/appliance/__init__.py")}
 SUITE=bookworm
 PYVER=3.11
 export REPO IMAGE_SRC UV CONFIG WORK VOSK_MODEL VOSK_MODEL_SHA256 PYVER

@@ -4,7 +4,7 @@
 #   make image-test    boot that image under qemu-system-aarch64 and check it comes up safe
 .PHONY: image image-test
 
-IMAGE_VERSION := $(shell sed -n 's/^version = "\(.*\)"/\1/p' pyproject.toml)
+IMAGE_VERSION := $(shell sed -n 's/^__version__ = "\(.*\)"/\1/p' appliance/__init__.py)
 IMAGE_XZ := dist/exovoice-$(IMAGE_VERSION)-arm64.img.xz
 
 image: $(STAMP)

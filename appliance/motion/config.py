@@ -130,11 +130,44 @@ def _series(sec: Section) -> FourierSeries:
     return FourierSeries(tuple(a), tuple(b))
 
 
+def profile_dirs(config_dir: Path | None = None) -> list[Path]:
+    """Where a profile name is looked up, in order: ``profiles/`` beside the config in use
+    (a clinician's own profiles win), then the shipped ones (checkout, then /etc/exovoice),
+    so a config copied to another folder still finds the shipped profiles."""
+    dirs: list[Path] = []
+    for base in (config_dir, REPO_CONFIG_DIR, SYSTEM_CONFIG_DIR):
+        if base is not None and (base / "profiles") not in dirs:
+            dirs.append(base / "profiles")
+    return dirs
+
+
+def available_profiles(config_dir: Path | None = None) -> list[str]:
+    """The profile names the lookup can find (for help texts and error messages)."""
+    names = {p.stem for d in profile_dirs(config_dir) if d.is_dir() for p in d.glob("*.toml")}
+    return sorted(names)
+
+
+def find_profile(name: str, config_dir: Path | None = None) -> Path:
+    """The file of profile ``name``; a ConfigError says where it looked and what exists."""
+    if not name or "/" in name or name.startswith("."):
+        raise ConfigError("motion.profile", f"{name!r} is not a profile name (give a name "
+                          "such as h3_default, or a path ending in .toml)")
+    dirs = profile_dirs(config_dir)
+    for d in dirs:
+        candidate = d / f"{name}.toml"
+        if candidate.is_file():
+            return candidate
+    known = available_profiles(config_dir)
+    raise ConfigError("motion.profile", f"no profile named {name!r}; looked in "
+                      + ", ".join(str(d) for d in dirs)
+                      + (f" (found: {', '.join(known)})" if known else " (found none)"))
+
+
 def load_profile(name_or_path: str, config_dir: Path | None = None) -> TrajectoryProfile:
-    """Load a trajectory profile by name (``config/profiles/<name>.toml``) or by path."""
+    """Load a trajectory profile by name (see ``profile_dirs``) or by path to a .toml file."""
     path = Path(name_or_path)
     if path.suffix != ".toml":
-        path = (config_dir or REPO_CONFIG_DIR) / "profiles" / f"{name_or_path}.toml"
+        path = find_profile(name_or_path, config_dir)
     data = load_toml(path)
     root = Section(data, "", str(path))
     name = root.string("name")
@@ -266,8 +299,8 @@ def load_motion_config(path: str | Path | None = None, *, profile: str | None = 
     try:
         prof = load_profile(profile_name, cfg_path.parent)
     except ConfigError as exc:
-        if exc.key == "(file)" and Path(profile_name).suffix != ".toml":
-            raise m.error("profile", f"no profile named {profile_name!r}") from None
+        if exc.key == "motion.profile" and exc.source is None:  # name this config's file
+            raise ConfigError(exc.key, exc.detail, str(cfg_path)) from None
         raise
     cfg = MotionConfig(
         control_period_s=dt,

@@ -21,9 +21,13 @@ from appliance.motion.fsm import INTENTS
 from appliance.motion.joints import JOINTS
 from appliance.motion.plant import PlantModel
 
+#: Units are in the names: lambda (the 0..1 start/stop ramp) and r (the amplitude scale, 1 =
+#: the profile's amplitude) have none; theta is each joint oscillator's phase; q_des is the
+#: planner's angle, q_cmd what passed the limits (and went on the bus), q_meas the plant's.
 CSV_COLUMNS: tuple[str, ...] = (
-    "t", "state", "intent", "intent_result", "lambda", "omega", "r",
-    *(f"{k}_{j}" for j in JOINTS for k in ("theta", "q_des", "q_cmd", "q_meas")),
+    "t_s", "state", "intent", "intent_result", "lambda", "omega_rad_s", "r",
+    *(f"{k}_{j}_{unit}" for j in JOINTS
+      for k, unit in (("theta", "rad"), ("q_des", "deg"), ("q_cmd", "deg"), ("q_meas", "deg"))),
 )
 
 
@@ -31,8 +35,13 @@ class ScriptError(ValueError):
     pass
 
 
-def parse_script(text: str) -> list[tuple[float, str]]:
-    """``"0:stand 5:walk"`` -> [(0.0, "stand"), (5.0, "walk")], sorted by time (stable)."""
+def parse_script(text: str, duration_s: float | None = None) -> list[tuple[float, str]]:
+    """``"0:stand 5:walk"`` -> [(0.0, "stand"), (5.0, "walk")].
+
+    Refused, so that a typo never runs silently as another session: an empty script, a time
+    that is not a finite number >= 0, items out of time order, and (given ``duration_s``)
+    items at or after the end of the run. Items at the same time are applied in order.
+    """
     events: list[tuple[float, str]] = []
     for token in text.replace(",", " ").split():
         time_text, sep, intent = token.partition(":")
@@ -43,13 +52,23 @@ def parse_script(text: str) -> list[tuple[float, str]]:
         except ValueError:
             raise ScriptError(f"script item {token!r}: time {time_text!r} is not a number"
                               ) from None
-        if not math.isfinite(t) or t < 0:
-            raise ScriptError(f"script item {token!r}: time must be >= 0")
+        if not math.isfinite(t):
+            raise ScriptError(f"script item {token!r}: time {time_text!r} is not a finite "
+                              "number of seconds")
+        if t < 0:
+            raise ScriptError(f"script item {token!r}: time must be >= 0 s")
         if intent not in INTENTS:
             raise ScriptError(f"script item {token!r}: unknown intent {intent!r} "
                               f"(one of {', '.join(INTENTS)})")
+        if events and t < events[-1][0]:
+            raise ScriptError(f"script item {token!r} comes after an item at "
+                              f"{events[-1][0]:g} s: put the items in time order")
+        if duration_s is not None and t >= duration_s:
+            raise ScriptError(f"script item {token!r} is at or after the end of the run "
+                              f"({duration_s:g} s): lengthen --duration or drop it")
         events.append((t, intent))
-    events.sort(key=lambda e: e[0])
+    if not events:
+        raise ScriptError('the script is empty: give TIME:INTENT items, e.g. "0:stand 5:walk"')
     return events
 
 
@@ -68,11 +87,8 @@ class SimulationResult:
     q_meas_deg: np.ndarray
     limiter_report: dict[str, object] = field(default_factory=dict)
     transitions: list[tuple[float, str, str]] = field(default_factory=list)
-
-    @property
-    def events(self) -> list[tuple[float, str, str]]:
-        return [(float(self.t_s[i]), self.intent[i], self.intent_result[i])
-                for i in range(len(self.intent)) if self.intent[i]]
+    #: (time applied, intent, outcome), one per script item (a tick may apply several).
+    events: list[tuple[float, str, str]] = field(default_factory=list)
 
 
 def simulate(config: MotionConfig, script: Iterable[tuple[float, str]], duration_s: float
@@ -96,6 +112,7 @@ def simulate(config: MotionConfig, script: Iterable[tuple[float, str]], duration
             intent = pending[k_event][1]
             applied.append(intent)
             results.append(ctl.handle_intent(intent).as_text())
+            res.events.append((t, intent, results[-1]))
             k_event += 1
         tick = ctl.step(plant.angle_deg, plant.velocity_deg_s)
         res.q_meas_deg[i] = plant.angle_deg  # what the controller saw this tick

@@ -433,7 +433,8 @@ class MotionProcess:
                 self.timeline.append((now, tick.state))
                 self._event("state", tick.state)
             if self.run_log is not None:
-                self.run_log.tick(self._t(), tick.state, tick.hold, tick.q_cmd_deg, q_meas)
+                self.run_log.tick(self._t(), tick.state, tick.hold, tick.q_cmd_deg, q_meas,
+                                  tick.omega, tick.r)
             if self.leds is not None:
                 estop = self._estop_latched.is_set()
                 fault = controller.latched or self._voice_lost or (

@@ -7,11 +7,13 @@ most that much) and rotates the file by size, so the loop never waits for an SD 
 writer ever falls behind by more than the queue holds, the oldest records are dropped and
 counted rather than growing memory.
 
-Format (tab separated, one record per line)::
+Format (tab separated, one record per line; angles in degrees, 0 = upright)::
 
-    # exovoice run log v1 joints=rh,rk,ra,lh,lk,la
-    T  t_s  state  hold  cmd_rh .. cmd_la  meas_rh .. meas_la
+    # exovoice run log v2 joints=rh,rk,ra,lh,lk,la
+    T  t_s  state  hold  cmd_rh .. cmd_la  meas_rh .. meas_la  omega_rad_s  r
     E  t_s  kind  text
+
+v1 files (no omega and r: the CPG's frequency and amplitude scale) are still read.
 """
 
 from __future__ import annotations
@@ -32,7 +34,7 @@ from appliance.motion.joints import JOINTS
 
 log = logging.getLogger(__name__)
 
-HEADER = "# exovoice run log v1 joints=" + ",".join(JOINTS)
+HEADER = "# exovoice run log v2 joints=" + ",".join(JOINTS)
 #: About a minute of ticks.
 QUEUE_RECORDS = 6000
 
@@ -63,8 +65,8 @@ class RunLogWriter:
 
     # -- called from the loop: O(1), no I/O --------------------------------------------------
     def tick(self, t_s: float, state: str, hold: bool, q_cmd_deg: np.ndarray,
-             q_meas_deg: np.ndarray) -> None:
-        self._put(("T", t_s, state, hold, q_cmd_deg.copy(), q_meas_deg.copy()))
+             q_meas_deg: np.ndarray, omega_rad_s: float, r: float) -> None:
+        self._put(("T", t_s, state, hold, q_cmd_deg.copy(), q_meas_deg.copy(), omega_rad_s, r))
 
     def event(self, t_s: float, kind: str, text: str) -> None:
         self._put(("E", t_s, kind, text.replace("\t", " ").replace("\n", " ")))
@@ -79,9 +81,9 @@ class RunLogWriter:
     @staticmethod
     def _format(rec: tuple[object, ...]) -> str:
         if rec[0] == "T":
-            _, t, state, hold, cmd, meas = rec
+            _, t, state, hold, cmd, meas, omega, r = rec
             nums = "\t".join(f"{v:.3f}" for v in (*cmd, *meas))  # type: ignore[misc]
-            return f"T\t{t:.3f}\t{state}\t{int(bool(hold))}\t{nums}\n"
+            return (f"T\t{t:.3f}\t{state}\t{int(bool(hold))}\t{nums}\t{omega:.4f}\t{r:.4f}\n")
         _, t, kind, text = rec
         return f"E\t{t:.3f}\t{kind}\t{text}\n"
 
@@ -134,6 +136,8 @@ class RunLogData:
     q_cmd_deg: np.ndarray
     q_meas_deg: np.ndarray
     events: list[tuple[float, str, str]] = field(default_factory=list)
+    omega_rad_s: np.ndarray | None = None  # None: a v1 log, which has no CPG values
+    r: np.ndarray | None = None
 
 
 def read_run_log(paths: Iterable[Path]) -> RunLogData:
@@ -143,6 +147,7 @@ def read_run_log(paths: Iterable[Path]) -> RunLogData:
     hold: list[bool] = []
     cmd: list[list[float]] = []
     meas: list[list[float]] = []
+    cpg: list[list[float]] = []
     events: list[tuple[float, str, str]] = []
     n = len(JOINTS)
     for path in paths:
@@ -150,34 +155,41 @@ def read_run_log(paths: Iterable[Path]) -> RunLogData:
             for line in fh:
                 parts = line.rstrip("\n").split("\t")
                 try:
-                    if parts[0] == "T" and len(parts) == 4 + 2 * n:
+                    if parts[0] == "T" and len(parts) in (4 + 2 * n, 6 + 2 * n):
                         values = [float(v) for v in parts[4:]]
+                        speed = values[2 * n:] or [float("nan"), float("nan")]
                         t.append(float(parts[1]))
                         state.append(parts[2])
                         hold.append(parts[3] == "1")
                         cmd.append(values[:n])
-                        meas.append(values[n:])
+                        meas.append(values[n:2 * n])
+                        cpg.append(speed)
                     elif parts[0] == "E" and len(parts) >= 4:
                         events.append((float(parts[1]), parts[2], "\t".join(parts[3:])))
                 except ValueError:
                     continue
     shape = (len(t), n)
+    cpg_values = np.array(cpg, dtype=float).reshape((len(t), 2))
+    has_speed = bool(len(t)) and bool(np.isfinite(cpg_values).all())
     return RunLogData(np.array(t), state, np.array(hold, dtype=bool),
                       np.array(cmd, dtype=float).reshape(shape),
-                      np.array(meas, dtype=float).reshape(shape), events)
+                      np.array(meas, dtype=float).reshape(shape), events,
+                      cpg_values[:, 0] if has_speed else None, cpg_values[:, 1] if has_speed else None)
 
 
 def plot_run_log(paths: Iterable[Path], out: Path, title: str = "") -> RunLogData:
-    """The paper-style figure: desired (commanded) and measured angle per joint over time,
-    vertical lines labelled with each accepted intent."""
-    from appliance.motion.plot import plot_run
+    """The session figure (``appliance.motion.plot``) from a run log: commanded and measured
+    angles, state bands, every intent accepted or refused, safety events, omega and r."""
+    from appliance.motion.plot import PlotEvent, plot_run
 
     data = read_run_log(paths)
     if data.t_s.size == 0:
         raise ValueError("the run log has no tick records")
-    labels = [(t, text.split(" ", 1)[0]) for t, kind, text in data.events
-              if kind == "accepted"]
-    labels += [(t, kind) for t, kind, _ in data.events if kind in ("estop", "fault", "reset",
-                                                                   "voice_lost")]
-    plot_run(data.t_s, data.q_cmd_deg, data.q_meas_deg, sorted(labels), out, title=title)
+    events = [PlotEvent(t, text.split(" ", 1)[0], refused=kind == "refused")
+              for t, kind, text in data.events if kind in ("accepted", "refused")]
+    events += [PlotEvent(t, kind) for t, kind, _ in data.events
+               if kind in ("estop", "fault", "reset", "voice_lost")]
+    plot_run(data.t_s, data.q_cmd_deg, data.q_meas_deg, sorted(events, key=lambda e: e.t_s),
+             out, title=title, states=data.state, omega_rad_s=data.omega_rad_s, r=data.r,
+             desired_label="commanded")
     return data

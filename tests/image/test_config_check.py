@@ -52,10 +52,30 @@ def test_a_bad_edit_is_refused_naming_the_key(boot_partition: Path, edit: tuple[
     assert result.parsed == {}
 
 
-def test_missing_profile_is_refused(boot_partition: Path) -> None:
-    shutil.rmtree(boot_partition.parent / "profiles")
+def test_missing_profile_is_refused_saying_where_it_looked(boot_partition: Path) -> None:
+    text = boot_partition.read_text()
+    boot_partition.write_text(text.replace('profile = "h3_default"', 'profile = "h3_mine"', 1))
     result = check_config(boot_partition)
     assert not result.ok and "motion.profile" in result.message
+    assert "no profile named 'h3_mine'" in result.message
+    assert str(boot_partition.parent / "profiles") in result.message
+    assert "found: h3_default, paper_table2" in result.message
+
+
+def test_a_copied_config_without_profiles_uses_the_shipped_ones(tmp_path: Path) -> None:
+    copy = tmp_path / "elsewhere" / "exovoice.toml"
+    copy.parent.mkdir()
+    shutil.copy(SHIPPED, copy)
+    result = check_config(copy)
+    assert result.ok, result.message
+
+
+def test_a_profile_beside_the_config_wins_over_the_shipped_one(boot_partition: Path) -> None:
+    from appliance.motion.config import load_motion_config
+
+    own = boot_partition.parent / "profiles" / "h3_default.toml"
+    own.write_text(own.read_text().replace('name = "', 'name = "clinic copy of ', 1))
+    assert load_motion_config(boot_partition).profile.name.startswith("clinic copy of ")
 
 
 def test_missing_file_and_binary_garbage_are_refused(tmp_path: Path) -> None:

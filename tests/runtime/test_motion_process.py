@@ -153,6 +153,19 @@ def test_run_log_records_ticks_and_events_and_plots(rig: Rig, tmp_path: Path) ->
     assert data.t_s.size > 100
     assert {"accepted", "state", "start"} <= {kind for _, kind, _ in data.events}
     assert set(data.state) >= {"sit", "standing_up"}
+    assert data.omega_rad_s is not None and data.r is not None  # v2: the CPG's values too
+    assert data.omega_rad_s.shape == data.t_s.shape and (data.r > 0).all()
     out = tmp_path / "run.png"
     assert cli_main(["plot", str(rig.run_log_path), "--out", str(out)]) == 0
     assert out.stat().st_size > 10_000
+
+
+def test_run_log_v1_files_still_read_without_cpg_values(tmp_path: Path) -> None:
+    path = tmp_path / "old.log"
+    tick = "\t".join(["T", "0.010", "sit", "0", *["1.0"] * 6, *["2.0"] * 6])
+    path.write_text("# exovoice run log v1 joints=rh,rk,ra,lh,lk,la\n" + tick + "\n"
+                    + "E\t0.020\taccepted\tstand from voice in sit\n")
+    data = read_run_log([path])
+    assert data.t_s.tolist() == [0.01] and data.q_meas_deg[0].tolist() == [2.0] * 6
+    assert data.omega_rad_s is None and data.r is None
+    assert data.events == [(0.02, "accepted", "stand from voice in sit")]
