@@ -19,6 +19,7 @@ from appliance.can.h3_driver import H3Driver, H3DriverConfig, open_bus
 from appliance.motion.config import MotionConfig, load_motion_config
 from appliance.panel.config import GpioConfig, load_gpio_config
 from appliance.panel.estop_button import EStopButton
+from appliance.panel.pin_factory import ensure_pin_factory
 from appliance.panel.status_leds import StatusLeds
 from appliance.runtime.config import RuntimeConfig, load_runtime_config
 from appliance.runtime.intent_socket import IntentServer
@@ -139,6 +140,7 @@ def build_motion_runtime(config: AppConfig, *, interface: str | None = None,
         gpio_on = config.gpio.enabled if use_gpio is None else use_gpio
         leds: StatusLeds | None = None
         if gpio_on:
+            ensure_pin_factory()  # PanelUnavailable: one line saying how to run without it
             leds = StatusLeds(config.gpio)
             undo.callback(leds.close)
         run_log = None

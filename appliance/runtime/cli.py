@@ -82,6 +82,7 @@ def cmd_motion(args: argparse.Namespace) -> int:
 
     from appliance.can.h3_driver import StartupError
     from appliance.cli import CommandError
+    from appliance.panel.pin_factory import PanelUnavailable
     from appliance.runtime.assembly import AppConfig, build_motion_runtime, wait_for_bus
     from appliance.runtime.intent_socket import SocketSetupError
     from appliance.runtime.sd_notify import SystemdNotifier
@@ -102,9 +103,9 @@ def cmd_motion(args: argparse.Namespace) -> int:
             socket_path=Path(args.socket) if args.socket else None,
             run_log_path=Path(args.run_log) if args.run_log else None,
             use_gpio=False if args.no_gpio else None, notifier=notifier, bus=bus)
-    except SocketSetupError as exc:
+    except (SocketSetupError, PanelUnavailable) as exc:
         raise CommandError(str(exc)) from None
-    except (OSError, ImportError) as exc:  # CAN interface missing, no GPIO pin factory
+    except (OSError, ImportError) as exc:  # CAN interface missing
         raise CommandError(f"cannot open the hardware: {exc}") from None
     except StartupError as exc:
         raise CommandError(str(exc)) from None

@@ -195,7 +195,10 @@ def describe_send_error(path: Path, exc: OSError) -> str:
     if isinstance(exc, BlockingIOError):
         return f"the motion process is not reading {path} (its queue is full)"
     if exc.errno in (errno.ENOENT, errno.ECONNREFUSED):
-        return f"no motion process is listening on {path}"
+        return (f"no motion process is listening on {path}: start one (on the appliance: "
+                "systemctl start exovoice-motion; on a bench with vcan0: exovoice sim-exo "
+                "--channel vcan0 & exovoice motion --channel vcan0 --no-gpio), or pass the "
+                "--socket it listens on")
     if exc.errno == errno.EACCES:
         return f"permission denied on {path} (not in the socket's group?)"
     return f"cannot send to {path}: {exc.strerror or exc}"

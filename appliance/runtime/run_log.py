@@ -174,7 +174,8 @@ def read_run_log(paths: Iterable[Path]) -> RunLogData:
     return RunLogData(np.array(t), state, np.array(hold, dtype=bool),
                       np.array(cmd, dtype=float).reshape(shape),
                       np.array(meas, dtype=float).reshape(shape), events,
-                      cpg_values[:, 0] if has_speed else None, cpg_values[:, 1] if has_speed else None)
+                      cpg_values[:, 0] if has_speed else None,
+                      cpg_values[:, 1] if has_speed else None)
 
 
 def plot_run_log(paths: Iterable[Path], out: Path, title: str = "") -> RunLogData:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import itertools
 import time
+from pathlib import Path
 from collections.abc import Iterator
 
 import pytest
@@ -162,3 +163,22 @@ def test_show_only_touches_leds_that_change(factory: MockFactory) -> None:
     leds.set_estop(True)
     assert leds.status == PanelStatus(ready=False, walking=True, estop=True)
     leds.close()
+
+
+def test_motion_without_gpio_says_how_to_run_without_the_panel(tmp_path: Path) -> None:
+    """A bench machine has no Pi GPIO: one line naming --no-gpio, not gpiozero's warnings."""
+    import os
+    import subprocess
+    import sys
+
+    env = {k: v for k, v in os.environ.items() if k != "GPIOZERO_PIN_FACTORY"}
+    proc = subprocess.run(
+        [sys.executable, "-m", "appliance.cli", "motion", "--interface", "virtual",
+         "--channel", "bench", "--socket", str(tmp_path / "s.sock"),
+         "--run-log", str(tmp_path / "run.log")],
+        capture_output=True, text=True, timeout=60, env=env)
+    assert proc.returncode == 2, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1, proc.stderr
+    assert "--no-gpio" in lines[0] and "GPIOZERO_PIN_FACTORY=mock" in lines[0]
+    assert "PinFactoryFallback" not in proc.stderr

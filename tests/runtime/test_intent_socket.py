@@ -160,4 +160,5 @@ def test_cli_send_without_listener_is_one_line_error(
     assert cli_main(["send", "stop", "--socket", str(sock_path)]) == 2
     err = capsys.readouterr().err
     assert "no motion process is listening" in err
-    assert "Traceback" not in err
+    assert "systemctl start exovoice-motion" in err and "exovoice motion" in err  # how to
+    assert "Traceback" not in err and len(err.strip().splitlines()) == 1
