@@ -34,7 +34,15 @@ def register(subparsers: Any) -> None:
     p.add_argument("--no-denoise", action="store_true", help="recognise the raw audio")
     p.set_defaults(func=cmd_transcribe)
 
-    p = subparsers.add_parser("eval-speech", help="WER/IER/false activations/latency/RTF")
+    from appliance.speech.evaluation import MANIFEST_FORMAT
+
+    p = subparsers.add_parser(
+        "eval-speech", help="WER/IER/false activations/latency/RTF",
+        description="Run the speech pipeline over the WAV files of a manifest (each file on "
+                    "its own, the pipeline reset between files) and print word error rate, "
+                    "intent error rate, false activations, latency and real-time factor, "
+                    "per condition, per intent and per voice.",
+        epilog=MANIFEST_FORMAT, formatter_class=argparse.RawDescriptionHelpFormatter)
     _add_common(p)
     p.add_argument("manifest", metavar="MANIFEST.csv")
     p.add_argument("--no-denoise", action="store_true", help="recognise the raw audio")

@@ -28,6 +28,25 @@ from appliance.speech.grammar import normalize_words
 INTENT_LABELS = ("maintain", "stand", "sit", "stop", "walk", "slow_down", "speed_up", "none")
 
 
+#: The manifest format, for ``eval-speech --help`` and docs/speech.md.
+MANIFEST_FORMAT = f"""\
+MANIFEST.csv: a CSV file with a header line. Columns (any order; others are ignored):
+  wav           path of a WAV file, relative to the manifest's folder (any rate, 8-32 bit,
+                mono or stereo: it is converted like the microphone's audio)
+  transcript    the words spoken (for WER; may be empty for non-commands)
+  intent        the intent that must fire, or "none" when no command may fire; one of
+                {", ".join(INTENT_LABELS)}
+  condition     optional: a label to group results by (clean, fan5, babble10, ...)
+  speech_end_s  optional: where speech ends in the file, in seconds (latency is measured
+                from it; without it, from the endpointer's estimate)
+  voice         optional: who speaks (adds a per-voice table)
+Example:
+  wav,transcript,intent,condition
+  clean/01_stand.wav,robot stand up,stand,clean
+  fan5/07_chat.wav,what time is it,none,fan5
+"""
+
+
 class ManifestError(ValueError):
     """The manifest is unusable; the message names the line."""
 
@@ -37,7 +56,7 @@ class ManifestRow:
     wav: Path
     transcript: str
     intent: str | None  # None: no command may fire
-    condition: str = "all"
+    condition: str = "(none)"  # the manifest has no condition column or leaves it empty
     speech_end_s: float | None = None
     voice: str = ""  # who speaks (per-voice tables); "" when the manifest does not say
 
@@ -70,7 +89,7 @@ def read_manifest(path: str | Path) -> list[ManifestRow]:
         rows.append(ManifestRow(
             wav=(p.parent / wav), transcript=(rec.get("transcript") or "").strip(),
             intent=None if intent == "none" else intent,
-            condition=(rec.get("condition") or "").strip() or "all", speech_end_s=end,
+            condition=(rec.get("condition") or "").strip() or "(none)", speech_end_s=end,
             voice=(rec.get("voice") or "").strip(),
         ))
     if not rows:
@@ -265,7 +284,9 @@ def format_table(total: Summary, per_condition: dict[str, Summary]) -> str:
     head = (f"{'condition':24s} {'n':>4s} {'WER':>7s} {'IER':>7s} {'FA':>7s} "
             f"{'p50ms':>6s} {'p95ms':>6s} {'RTF':>6s}")
     lines = [head, "-" * len(head)]
-    items = [*sorted(per_condition.items()), ("ALL", total)]
+    items = sorted(per_condition.items())
+    if len(items) != 1:  # with one condition the total would repeat its row
+        items.append(("all conditions", total))
     for name, s in items:
         m = s.metrics()
         rtf = "   -" if m["rtf"] is None else f"{float(m['rtf']):6.3f}"

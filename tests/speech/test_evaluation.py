@@ -2,6 +2,7 @@ import json
 import shutil
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 from speech_helpers import DEMO_DIR
@@ -85,3 +86,22 @@ def test_cli_unreadable_wav_is_one_line_nonzero(tmp_path):
     assert r.returncode == 2
     assert r.stderr.strip().count("\n") == 0 and "bad.wav" in r.stderr
     assert "Traceback" not in r.stderr
+
+
+def test_table_prints_the_totals_once() -> None:
+    from appliance.speech.evaluation import Summary, format_table
+
+    one = format_table(Summary(), {"(none)": Summary()})
+    assert one.count("\n") == 2 and "all conditions" not in one
+    two = format_table(Summary(), {"clean": Summary(), "fan5": Summary()})
+    assert two.count("all conditions") == 1 and "ALL" not in two
+
+
+def test_manifest_format_is_in_the_help_and_the_docs() -> None:
+    from appliance.speech.evaluation import MANIFEST_FORMAT
+
+    out = subprocess.run([sys.executable, "-m", "appliance.cli", "eval-speech", "--help"],
+                         capture_output=True, text=True, check=True).stdout
+    assert MANIFEST_FORMAT.strip() in out
+    docs = (Path(__file__).resolve().parents[2] / "docs" / "speech.md").read_text()
+    assert MANIFEST_FORMAT.strip() in docs
