@@ -5,7 +5,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: venv demo test lint lock bench clean
+.PHONY: venv demo test lint lock bench fuzz clean
 
 $(STAMP): requirements.lock pyproject.toml
 	@$(PYTHON) -c 'import sys; sys.exit(0 if sys.version_info >= (3, 11) else "exovoice needs Python >= 3.11")'
@@ -36,6 +36,11 @@ lint: $(STAMP)
 
 bench: $(STAMP)
 	$(PY) benchmarks/run_all.py
+
+# 10^6 intent-socket datagrams and 10^6 CAN frames per decoder through the real decoders
+# (about 3 min here; make test runs the same harness with 10^5). Not part of make test.
+fuzz: $(STAMP)
+	$(PY) benchmarks/fuzz.py
 
 # Regenerate the cross-platform lock (x86_64 CI and the aarch64 SD image install the same pins).
 lock:
