@@ -20,9 +20,9 @@ from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the shared harness in tests/
 
-from machine_info import describe_machine  # noqa: E402
+from machine_info import describe_machine
 
-from tests.fuzzing import (  # noqa: E402
+from tests.fuzzing import (
     fuzz_feedback_decoder,
     fuzz_host_command_decoder,
     fuzz_intent_socket,
@@ -32,7 +32,7 @@ from tests.fuzzing import (  # noqa: E402
 def _run(name: str, job: Callable[[], Any]) -> tuple[Any, int]:
     try:
         return job(), 0
-    except Exception:  # noqa: BLE001 - a crash is what this run looks for; report it
+    except Exception:
         print(f"{name}: CRASH\n{traceback.format_exc()}")
         return None, 1
 
