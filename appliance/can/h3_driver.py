@@ -37,6 +37,7 @@ import numpy.typing as npt
 
 from appliance.can import h3_protocol as p
 from appliance.can.config import CanConfig
+from appliance.condition_log import ConditionLog, quiet_library_retries
 
 log = logging.getLogger(__name__)
 
@@ -228,6 +229,9 @@ class H3Driver:
         self._last_resend_s = -1e9
         self._bus_down_since_s: float | None = None
         self._last_reopen_s = -1e9
+        quiet_library_retries()  # python-can would log an ERROR on every reopen attempt
+        self._reopen_log = ConditionLog(log, "H3 link: CAN bus down, reopening",
+                                        clock=self._clock)
         self._last_probe_s = -1e9
         self._failed_joint: int | None = None
         self._blocked = False
@@ -313,9 +317,9 @@ class H3Driver:
                 self._bus = self._bus_factory()
                 self._apply_filters()
             self.stats.bus_reopens += 1
-            log.info("H3 link: bus reopened")
+            self._reopen_log.cleared("bus reopened")
         except (can.CanError, OSError) as exc:
-            log.debug("H3 link: reopen failed: %s", exc)
+            self._reopen_log.failing(exc)
 
     # -- commands ----------------------------------------------------------------------
 

@@ -96,11 +96,16 @@ class Cpg:
         c = self.config
         # all-to-all coupling with uniform strength v, in O(N) through the order parameter:
         # sum_j sin(psi_i - psi_j) = sin(psi_i) sum cos(psi_j) - cos(psi_i) sum sin(psi_j)
-        psi = [t - p for t, p in zip(theta, self._p, strict=True)]
-        s = [math.sin(x) for x in psi]
-        co = [math.cos(x) for x in psi]
+        # (one pass, plain zip: this runs four times per tick; same arithmetic as before)
+        sin, cos = math.sin, math.cos
+        s: list[float] = []
+        co: list[float] = []
+        for t, p in zip(theta, self._p):  # noqa: B905 - both are always N_JOINTS long
+            x = t - p
+            s.append(sin(x))
+            co.append(cos(x))
         vc, vs = c.coupling * sum(co), c.coupling * sum(s)
-        d_theta = [om - (si * vc - ci * vs) for si, ci in zip(s, co, strict=True)]
+        d_theta = [om - (si * vc - ci * vs) for si, ci in zip(s, co)]  # noqa: B905
         bw, br = c.beta_omega, c.beta_r
         om_dd = lam * bw * (bw / 4.0 * (self.omega_target - om) - om_d)
         r_dd = lam * br * (br / 4.0 * (self.amplitude_target - r) - r_d)

@@ -35,11 +35,20 @@ class PlantModel:
         dv_max = cfg.max_acceleration_deg_s2 * h
         v_max = cfg.max_velocity_deg_s
         gain = 1.0 / cfg.time_constant_s
-        q, v = self.angle_deg, self.velocity_deg_s
-        moving = ~self.frozen
-        # ufuncs rather than np.clip: np.clip's dispatch costs more than the arithmetic here
+        # Plain floats over six joints: numpy's per-call overhead on 6-element arrays was most
+        # of this function's time, and simulate spends a fifth of each tick here. The
+        # arithmetic and its order are the same as the array form (clamp, then integrate).
+        q = self.angle_deg.tolist()
+        v = self.velocity_deg_s.tolist()
+        goal = target.tolist()
+        joints = [j for j, frozen in enumerate(self.frozen.tolist()) if not frozen]
+        for j in range(N_JOINTS):
+            if j not in joints:
+                v[j] = 0.0
         for _ in range(n):
-            v_des = np.minimum(np.maximum((target - q) * gain, -v_max), v_max)
-            v = (v + np.minimum(np.maximum(v_des - v, -dv_max), dv_max)) * moving
-            q = q + v * h
-        self.angle_deg, self.velocity_deg_s = q, v
+            for j in joints:
+                v_des = min(max((goal[j] - q[j]) * gain, -v_max), v_max)
+                vj = v[j] + min(max(v_des - v[j], -dv_max), dv_max)
+                v[j] = vj
+                q[j] = q[j] + vj * h
+        self.angle_deg, self.velocity_deg_s = np.array(q), np.array(v)

@@ -16,6 +16,7 @@ import can
 
 from appliance.can.config import CanConfig, load_can_config
 from appliance.can.h3_driver import H3Driver, H3DriverConfig, open_bus
+from appliance.condition_log import ConditionLog, quiet_library_retries
 from appliance.motion.config import MotionConfig, load_motion_config
 from appliance.panel.config import GpioConfig, load_gpio_config
 from appliance.panel.estop_button import EStopButton
@@ -95,18 +96,18 @@ def wait_for_bus(interface: str, channel: str, retry_period_s: float,
     instead the process reports READY with a status line, keeps the watchdog fed and retries.
     Nothing can move meanwhile: there is no bus to send on. Returns None if asked to stop.
     """
-    logged = False
+    quiet_library_retries()  # python-can would log an ERROR on every attempt
+    missing = ConditionLog(log, f"CAN interface {channel} ({interface}) not available, no "
+                           f"motion possible (retrying every {retry_period_s:g} s)")
     if notifier is not None:
         notifier.ready(f"waiting for CAN interface {channel}")
     while not should_stop.is_set():
         try:
-            return open_bus(interface, channel)
+            bus = open_bus(interface, channel)
+            missing.cleared("interface open")
+            return bus
         except (OSError, can.CanError) as exc:
-            if not logged:
-                log.warning("CAN interface %s (%s) not available (%s); retrying every %g s, "
-                            "no motion possible meanwhile", channel, interface, exc,
-                            retry_period_s)
-                logged = True
+            missing.failing(exc)
         if notifier is not None:
             notifier.watchdog()
             notifier.status(f"waiting for CAN interface {channel}")

@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from appliance.condition_log import ConditionLog
 from appliance.runtime.intent_protocol import KNOWN_INTENTS
 from appliance.runtime.intent_socket import IntentSender
 
@@ -79,12 +80,16 @@ class Heartbeat:
         return self
 
     def _run(self) -> None:
+        down = ConditionLog(log, f"heartbeat: no motion process listening on "
+                            f"{self.sender.path}")
         while True:
             try:
                 self.sender.send_control("heartbeat")
                 self.sent += 1
-            except OSError:
+                down.cleared("the motion process listens again")
+            except OSError as exc:
                 self.failed += 1  # motion process not (yet) listening: keep trying
+                down.failing(exc)
             if self._stop.wait(self.period_s):
                 return
 

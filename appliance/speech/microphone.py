@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from appliance.condition_log import ConditionLog
 from appliance.speech.capture import FRAME_SAMPLES, SAMPLE_RATE_HZ, AudioReadError
 
 log = logging.getLogger(__name__)
@@ -77,10 +78,13 @@ class MicrophoneSource:
         sd = self._backend if self._backend is not None else load_sounddevice()
         delay_s = self.backoff_initial_s
         attempts = 0
+        failing = ConditionLog(log, f"microphone {self.device_name or 'default input'} "
+                               f"unavailable", level=logging.ERROR)
         while True:
             stream = None
             try:
                 stream = self._open(sd)
+                failing.cleared("reopened")
                 log.info("microphone open: %s", self.device_name or "default input")
                 delay_s = self.backoff_initial_s
                 attempts = 0
@@ -94,7 +98,7 @@ class MicrophoneSource:
             except Exception as exc:  # PortAudioError, LookupError, device gone
                 self.failures += 1
                 attempts += 1
-                log.error("microphone failed (%s); retrying in %.1f s", exc, delay_s)
+                failing.failing(exc)
             finally:
                 if stream is not None:
                     try:

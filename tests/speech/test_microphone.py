@@ -45,6 +45,7 @@ class ScriptedSoundDevice:
 
 
 def test_unplugged_headset_is_retried_with_backoff(caplog):
+    caplog.set_level("INFO", logger="appliance.speech.microphone")
     sd = ScriptedSoundDevice()
     sleeps: list[float] = []
     mic = MicrophoneSource("jabra", backend=sd, sleep=sleeps.append, backoff_initial_s=0.5)
@@ -56,7 +57,10 @@ def test_unplugged_headset_is_retried_with_backoff(caplog):
     assert [int(f[0]) for f in frames] == [1, 2, 3, 5, 6, 7]
     assert sleeps == [0.5, 1.0, 2.0]  # exponential backoff while it is gone
     assert mic.failures == 3
-    assert "microphone failed" in caplog.text
+    # one line when it went, one when it came back: not one per retry
+    errors = [r for r in caplog.records if r.levelname == "ERROR"]
+    assert len(errors) == 1 and "microphone jabra unavailable" in errors[0].getMessage()
+    assert "microphone jabra unavailable: over after" in caplog.text
 
 
 def test_unknown_device_name_is_logged_and_retried():
