@@ -65,8 +65,20 @@ install -m 0644 "$REPO/docs/image.md" "$ROOT/opt/exovoice/docs/" 2>/dev/null || 
 log "boot partition: overlay, config.txt, cmdline.txt, the wearer's config"
 FW=$ROOT/boot/firmware
 install -D -m 0644 "$WORK/exovoice-mcp2515.dtbo" "$FW/overlays/exovoice-mcp2515.dtbo"
+# The initramfs was built when the kernel was installed, before our fstab existed, so its
+# fsck hook found no root entry and left fsck out ("fsck not present, so skipping root file
+# system" at every boot). Rebuild it now that fstab names the ext4 root: the root is checked
+# (and repaired, fsck.repair=yes) before it is mounted. The boot test checks for it.
+chroot "$ROOT" update-initramfs -u -k all >/dev/null
+chroot "$ROOT" sh -c 'lsinitramfs /boot/initrd.img-* | grep -q "sbin/e2fsck$"'
+log "initramfs rebuilt with e2fsck for the root file system"
 chroot "$ROOT" env DEB_MAINT_PARAMS=configure sh /etc/kernel/postinst.d/z50-raspi-firmware
 chroot "$ROOT" /usr/local/sbin/exovoice-dtb-fixup
+# raspi-firmware writes "root=... rw" and our raspi-extra-cmdline adds "ro": keep one, ro
+# (the root is read-only; systemd would otherwise see both and the last one wins silently).
+sed -i -E 's/(^| )rw( |$)/\1\2/; s/  +/ /g' "$FW/cmdline.txt"
+[ "$(tr ' ' '\n' < "$FW/cmdline.txt" | grep -cxE 'rw|ro')" = 1 ]
+grep -qw ro "$FW/cmdline.txt"
 # The overlay must apply (libfdt, as the firmware does) to every supported board's tree.
 for board in bcm2837-rpi-3-b bcm2837-rpi-3-b-plus bcm2711-rpi-4-b; do
     fdtoverlay -i "$FW/$board.dtb" -o "$WORK/$board-check.dtb" "$FW/overlays/exovoice-mcp2515.dtbo"
@@ -105,7 +117,20 @@ systemctl --root="$ROOT" mask systemd-networkd-wait-online.service >/dev/null 2>
 # Timers and state that would need a writable root; state of the ALSA mixer is not kept.
 systemctl --root="$ROOT" mask alsa-state.service alsa-restore.service \
     systemd-random-seed.service e2scrub_all.timer e2scrub_reap.service \
-    apt-daily.timer apt-daily-upgrade.timer fstrim.timer >/dev/null 2>&1 || true
+    apt-daily.timer apt-daily-upgrade.timer fstrim.timer \
+    dpkg-db-backup.timer dpkg-db-backup.service >/dev/null 2>&1 || true
+# Every timer left must be one that writes nowhere on the root (the boot test checks the
+# running system against the same list).
+timers=$(systemctl --root="$ROOT" list-unit-files --type=timer --no-legend 2>/dev/null \
+         | awk '$2 != "masked" && $2 != "disabled" {print $1}' | sort | tr '\n' ' ')
+log "timers left: ${timers:-none}"
+for t in $timers; do
+    case "$t" in
+        systemd-tmpfiles-clean.timer) ;;  # cleans /tmp and /var/tmp: tmpfs
+        *) echo "customize: timer $t is enabled on a read-only root; mask it or allow it" >&2
+           exit 1 ;;
+    esac
+done
 mkdir -p "$ROOT/var/log/journal" "$ROOT/var/log/exovoice"
 chroot "$ROOT" chown exovoice:exovoice /var/log/exovoice
 chmod 0750 "$ROOT/var/log/exovoice"

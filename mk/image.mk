@@ -1,6 +1,6 @@
 # The SD card image (docs/image.md). Neither target is part of `make test`.
 #   make image [VOSK_MODEL=model.zip [VOSK_MODEL_SHA256=hex]] [CONFIG=path.toml]
-#       -> dist/exovoice-<version>-arm64.img.xz + .sha256 (root, ~15 min on 2 cores)
+#       -> dist/exovoice-<version>-arm64.img.xz + .sha256 (root, 23-25 min on 2 cores)
 #   make image-test    boot that image under qemu-system-aarch64 and check it comes up safe
 .PHONY: image image-test
 
