@@ -34,6 +34,21 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 
+#: Timers allowed on the read-only root (the image build refuses others too).
+ALLOWED_TIMERS = {"systemd-tmpfiles-clean.timer"}
+#: e2fsck's summary line for a clean file system, as the initramfs prints it.
+ROOT_FSCK_CLEAN = re.compile(r": clean, \d+/\d+ files, \d+/\d+ blocks")
+#: The boards the image supports (their device trees must take the CAN overlay).
+BOARD_DTBS = ("bcm2837-rpi-3-b.dtb", "bcm2837-rpi-3-b-plus.dtb", "bcm2711-rpi-4-b.dtb")
+#: Kernel command line options the image may use, and who reads them: anything else in
+#: cmdline.txt is a typo or an option nobody honours. Values are not checked here.
+KNOWN_CMDLINE = {
+    "console": "kernel", "root": "kernel", "rootwait": "kernel", "ro": "kernel",
+    "rw": "kernel", "cma": "kernel", "isolcpus": "kernel", "quiet": "kernel",
+    "loglevel": "kernel", "net.ifnames": "systemd-udevd", "fsck.repair": "systemd-fsck",
+    "fsck.mode": "systemd-fsck", "systemd.show_status": "systemd",
+}
+
 PROBE = r"""#!/bin/sh
 # Runs in the guest as exovoice-probe.service (started through systemd.run=).
 exec >/dev/console 2>&1
@@ -79,6 +94,12 @@ heard=$(runuser -u exovoice -- /opt/exovoice/venv/bin/exovoice transcribe \
         --config /boot/firmware/exovoice.toml "$wav" 2>&1 | tr '\n' ' ')
 echo "PROBE heard_demo $heard"
 echo "PROBE failed $(systemctl --failed --no-legend --plain | awk '{print $1}' | tr '\n' ' ')"
+# A unit that failed at any point of the boot, even if restarted or stopped since.
+journalctl -b --no-pager -o cat | grep -E "Failed with result|Failed to start" \
+    | sed 's/^/PROBE boot_failure /'
+echo "PROBE timers $(systemctl list-units --type=timer --all --no-legend --plain \
+    | awk '{print $1}' | tr '\n' ' ')"
+echo "PROBE fsck_log $(tr '\n' ' ' < /run/initramfs/fsck.log 2>&1)"
 ip -br link | sed 's/^/PROBE link /'
 journalctl -b --no-pager -o short-monotonic -u exovoice-config -u exovoice-motion \
     -u exovoice-voice -u exovoice-config-fault | sed 's/^/JOURNAL /'
@@ -241,6 +262,14 @@ def check_good_boot(b: Boot, r: Results) -> None:
             first(b, "log_mount"))
     r.check(first(b, "rundir") == "770 exovoice exovoice",
             "/run/exovoice is 0770 exovoice:exovoice", first(b, "rundir"))
+    failures = b.probe.get("boot_failure", [])
+    r.check(not failures, "no unit failed at any point of the boot", "; ".join(failures)[:400])
+    timers = first(b, "timers").split()
+    r.check(set(timers) <= ALLOWED_TIMERS, "only timers that write nowhere on the root",
+            " ".join(timers))
+    r.check("fsck not present" not in b.log and bool(ROOT_FSCK_CLEAN.search(b.log)),
+            "the initramfs checked the root file system before mounting it",
+            first(b, "fsck_log")[:200])
 
 
 def check_bad_config_boot(b: Boot, r: Results) -> None:
@@ -258,6 +287,71 @@ def check_bad_config_boot(b: Boot, r: Results) -> None:
             "bad config: the journal says the appliance will not move")
 
 
+def check_cmdline(text: str, r: Results) -> None:
+    """cmdline.txt: one line of options that the kernel or systemd knows; ro, not rw."""
+    lines = [x for x in text.splitlines() if x.strip()]
+    r.check(len(lines) == 1, "cmdline.txt is one line", f"{len(lines)} lines")
+    tokens = " ".join(lines).split()
+    unknown = [t for t in tokens if t.split("=", 1)[0] not in KNOWN_CMDLINE]
+    r.check(not unknown, "cmdline.txt names only options the kernel or systemd reads",
+            " ".join(unknown))
+    modes = [t for t in tokens if t in ("ro", "rw")]
+    r.check(modes == ["ro"], "cmdline.txt mounts the root ro (and only says so once)",
+            " ".join(modes))
+    r.check("root=LABEL=EXOROOT" in tokens, "cmdline.txt names the root by its label")
+
+
+def config_txt_files(text: str) -> list[str]:
+    """The files config.txt asks the firmware to load (kernel, initramfs, device tree,
+    overlays), as paths on the boot partition."""
+    files = []
+    for raw in text.splitlines():
+        line = raw.split("#", 1)[0].strip()
+        if not line or line.startswith("["):
+            continue
+        if line.startswith("initramfs "):
+            files.append(line.split()[1])
+            continue
+        key, _, value = line.partition("=")
+        value = value.strip()
+        if key.strip() in ("kernel", "device_tree") and value:
+            files.append(value)
+        elif key.strip() == "dtoverlay" and value.split(",", 1)[0]:
+            files.append(f"overlays/{value.split(',', 1)[0]}.dtbo")
+    return files
+
+
+def check_boot_partition(img: Path, work: Path, r: Results) -> None:
+    """What the boot test's own kernel command line never exercises (QEMU's virt board
+    boots neither the Pi firmware nor config.txt nor cmdline.txt): checked statically."""
+    part = fat(img, partitions(img)[0])
+    listing = run(["mdir", "-/", "-b", "-i", part, "::/"]).stdout.split()
+    present = {n.lstrip(":").lstrip("/").lower() for n in listing}
+    for name in ("cmdline.txt", "config.txt"):
+        run(["mcopy", "-o", "-n", "-i", part, f"::{name}", str(work / name)])
+    check_cmdline((work / "cmdline.txt").read_text(), r)
+    wanted = config_txt_files((work / "config.txt").read_text())
+    missing = [f for f in wanted if f.lower() not in present]
+    r.check(bool(wanted) and not missing,
+            "config.txt names only files present on the boot partition",
+            f"missing: {' '.join(missing)}" if missing else f"{len(wanted)} files")
+    overlay = work / "exovoice-mcp2515.dtbo"
+    run(["mcopy", "-o", "-n", "-i", part, "::overlays/exovoice-mcp2515.dtbo", str(overlay)])
+    for board in BOARD_DTBS:
+        dtb, merged = work / board, work / f"merged-{board}"
+        if board.lower() not in present:
+            r.check(False, f"{board} is on the boot partition")
+            continue
+        run(["mcopy", "-o", "-n", "-i", part, f"::{board}", str(dtb)])
+        done = subprocess.run(["fdtoverlay", "-i", str(dtb), "-o", str(merged), str(overlay)],
+                              capture_output=True, text=True, check=False)
+        compat = subprocess.run(["fdtget", "-t", "s", str(merged), "/soc/spi@7e204000/can@0",
+                                 "compatible"], capture_output=True, text=True, check=False)
+        r.check(done.returncode == 0 and compat.stdout.strip() == "microchip,mcp2515",
+                f"the CAN overlay applies to {board} (as the firmware would apply it)",
+                (done.stderr + compat.stderr).strip()[:200])
+
+
 def main(argv: list[str]) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("image", type=Path, help="dist/exovoice-<version>-arm64.img.xz (or .img)")
@@ -266,10 +360,10 @@ def main(argv: list[str]) -> int:
                     help="seconds the services run before they are inspected")
     ap.add_argument("--timeout", type=float, default=1200.0, help="per boot, seconds")
     args = ap.parse_args(argv)
-    for tool in ("qemu-system-aarch64", "sfdisk", "mcopy", "mkfs.vfat", "xz"):
+    for tool in ("qemu-system-aarch64", "sfdisk", "mcopy", "mkfs.vfat", "xz", "fdtoverlay"):
         if shutil.which(tool) is None:
             print(f"image-test: {tool} missing (apt-get install qemu-system-arm fdisk mtools "
-                  "dosfstools xz-utils)", file=sys.stderr)
+                  "dosfstools xz-utils device-tree-compiler)", file=sys.stderr)
             return 2
     work = args.work
     shutil.rmtree(work, ignore_errors=True)
@@ -283,6 +377,8 @@ def main(argv: list[str]) -> int:
     kernel, initrd = extract_kernel(img, work)
     probe = make_probe_disk(work, args.settle)
     r = Results()
+    check_boot_partition(img, work, r)
+    load_before = os.getloadavg()
 
     good = boot("as-built", img, kernel, initrd, probe, snapshot=True, timeout_s=args.timeout,
                 work=work)
@@ -300,9 +396,12 @@ def main(argv: list[str]) -> int:
     mu = first(good, "multi_user_us")
     multi_user_s = int(mu) / 1e6 if mu.isdigit() else float("nan")
     analyze = " | ".join(x for x in good.probe.get("analyze", []) if "Startup finished" in x)
+    load_after = os.getloadavg()
     report = (f"boot (QEMU virt, TCG, 4 vCPU cortex-a72, 1 GiB): multi-user.target reached "
               f"{multi_user_s:.1f} s after kernel start; power-on to probe done "
-              f"{good.wall_s:.0f} s wall (incl. {args.settle} s settle); {analyze}")
+              f"{good.wall_s:.0f} s wall (incl. {args.settle} s settle); {analyze}; host "
+              f"{os.cpu_count()} cores, load average {load_before[0]:.1f} before the boots "
+              f"and {load_after[0]:.1f} after (emulation is slower on a loaded host)")
     print(report)
     (work / "report.txt").write_text("\n".join(
         [report, *(f"PASS {x}" for x in r.passed), *(f"FAIL {x}" for x in r.failed)]) + "\n")
