@@ -180,6 +180,9 @@ class ProgressEcho:
         self._say(f"booting the VM under QEMU, then {self._expected} tests inside it "
                   f"(console log: {self._log.name})")
 
+    def finished(self, summary: str) -> None:
+        self._say(f"VM powered off: {summary}")
+
     def write(self, text: str) -> int:
         self._log.write(text)
         self._pending += text
@@ -238,6 +241,9 @@ def run_suite_in_vm(selected: Sequence[str], job_dir: Path, log_path: Path,
     lines = results.read_text().splitlines() if results.is_file() else []
     run = SuiteRun(result.exit_code, parse_results(lines), parse_measurements(lines),
                    result.console, result.boot_s, result.wall_s)
+    outcomes = [o.outcome for o in run.outcomes.values()]
+    echo.finished(", ".join(f"{outcomes.count(k)} {k}" for k in ("passed", "failed", "skipped")
+                            if outcomes.count(k)) or "no results")
     if result.boot_s is not None:
         run.measurements.insert(0, Measurement("vm boot to command", result.boot_s, "s", ""))
     run.measurements.append(Measurement("vm total (boot + suite)", result.wall_s, "s", ""))

@@ -185,7 +185,9 @@ def test_progress_echo_reports_boot_and_each_result_and_keeps_the_whole_log(
                       "\n"]:
             echo.write(piece)
         echo.flush()
-    assert len(seen) == 4
+        echo.finished("1 passed, 1 failed")
+    assert len(seen) == 5
+    assert seen[4].endswith("VM powered off: 1 passed, 1 failed")
     assert "booting" in seen[0] and "2 tests" in seen[0]
     assert "booted" in seen[1]
     assert seen[2].endswith("1/2 PASSED hil/inside/test_a.py::test_one")
