@@ -56,8 +56,10 @@ class ConditionLog:
         if self._since is None:
             return
         lasted = self.clock() - self._since
-        self.logger.info("%s: over after %.0f s and %d attempts%s", self.what, lasted,
-                         self.attempts, f" ({detail})" if detail else "")
+        # At the start line's level: a journal that shows the start must show the end too
+        # (the services log at WARNING).
+        self.logger.log(self.level, "%s: over after %.0f s and %d attempts%s", self.what,
+                        lasted, self.attempts, f" ({detail})" if detail else "")
         self._since = None
         self.attempts = 0
 

@@ -170,6 +170,7 @@ class ProgressEcho:
         self._started = time.monotonic()
         self._pending = ""
         self._booted = False
+        self._seen: set[str] = set()
         self.done = 0
 
     def _say(self, text: str) -> None:
@@ -203,8 +204,11 @@ class ProgressEcho:
             return
         match = _VERBOSE_RESULT.search(line)
         if match:
-            self.done += 1
-            self._say(f"{self.done}/{self._expected} {match.group(2)} {match.group(1)}")
+            nodeid = match.group(1)
+            if nodeid not in self._seen:  # a teardown ERROR after FAILED is the same test
+                self._seen.add(nodeid)
+                self.done += 1
+            self._say(f"{self.done}/{self._expected} {match.group(2)} {nodeid}")
 
 
 def run_suite_in_vm(selected: Sequence[str], job_dir: Path, log_path: Path,

@@ -182,15 +182,33 @@ def test_progress_echo_reports_boot_and_each_result_and_keeps_the_whole_log(
         for piece in ["[    1.0] virtio: ok\n", COMMAND_STARTED_MARKER[:5],
                       COMMAND_STARTED_MARKER[5:] + "\nhil/inside/test_a.py::test_one ",
                       "PASSED   [ 50%]\n", "hil/inside/test_a.py::test_two[x] FAILED [100%]",
-                      "\n"]:
+                      "\n", "hil/inside/test_a.py::test_two[x] ERROR\n"]:
             echo.write(piece)
         echo.flush()
         echo.finished("1 passed, 1 failed")
-    assert len(seen) == 5
-    assert seen[4].endswith("VM powered off: 1 passed, 1 failed")
+    assert len(seen) == 6
+    assert seen[4].endswith("2/2 ERROR hil/inside/test_a.py::test_two[x]")  # not 3/2
+    assert seen[5].endswith("VM powered off: 1 passed, 1 failed")
     assert "booting" in seen[0] and "2 tests" in seen[0]
     assert "booted" in seen[1]
     assert seen[2].endswith("1/2 PASSED hil/inside/test_a.py::test_one")
     assert seen[3].endswith("2/2 FAILED hil/inside/test_a.py::test_two[x]")
     assert all(line.startswith("[vcan VM 00:0") for line in seen)
-    assert log_path.read_text().count("\n") == 4
+    assert log_path.read_text().count("\n") == 5
+
+
+def test_the_in_vm_run_log_reader_reads_what_the_writer_writes() -> None:
+    """hil/inside/runlog.py is an independent reader of the run log: it must keep up with
+    the writer's format (v2 added omega and r), or every in-VM motion test would time out."""
+    import numpy as np
+
+    from appliance.runtime.run_log import RunLogWriter
+    from hil.inside.runlog import parse_run_log
+
+    tick = RunLogWriter._format(("T", 1.5, "walk", False, np.arange(6.0), np.arange(6.0) + 10,
+                                 1.57, 1.0))
+    event = RunLogWriter._format(("E", 1.6, "accepted", "stop from voice in walk"))
+    log = parse_run_log(tick + event)
+    assert [(t.t_s, t.state) for t in log.ticks] == [(1.5, "walk")]
+    assert log.ticks[0].meas_deg == (10.0, 11.0, 12.0, 13.0, 14.0, 15.0)
+    assert log.event_kinds() == ["accepted"]

@@ -97,8 +97,9 @@ echo "PROBE failed $(systemctl --failed --no-legend --plain | awk '{print $1}' |
 # A unit that failed at any point of the boot, even if restarted or stopped since.
 journalctl -b --no-pager -o cat | grep -E "Failed with result|Failed to start" \
     | sed 's/^/PROBE boot_failure /'
+# (masked timers still listed because a target wants them are not loaded: left out)
 echo "PROBE timers $(systemctl list-units --type=timer --all --no-legend --plain \
-    | awk '{print $1}' | tr '\n' ' ')"
+    | awk '$2 == "loaded" {print $1}' | tr '\n' ' ')"
 echo "PROBE fsck_log $(tr '\n' ' ' < /run/initramfs/fsck.log 2>&1)"
 ip -br link | sed 's/^/PROBE link /'
 journalctl -b --no-pager -o short-monotonic -u exovoice-config -u exovoice-motion \

@@ -70,15 +70,17 @@ install -D -m 0644 "$WORK/exovoice-mcp2515.dtbo" "$FW/overlays/exovoice-mcp2515.
 # system" at every boot). Rebuild it now that fstab names the ext4 root: the root is checked
 # (and repaired, fsck.repair=yes) before it is mounted. The boot test checks for it.
 chroot "$ROOT" update-initramfs -u -k all >/dev/null
-chroot "$ROOT" sh -c 'lsinitramfs /boot/initrd.img-* | grep -q "sbin/e2fsck$"'
+chroot "$ROOT" sh -c 'lsinitramfs /boot/initrd.img-* | grep -q "sbin/e2fsck$"' \
+    || { echo "customize: the initramfs has no e2fsck (is / in fstab?)" >&2; exit 1; }
 log "initramfs rebuilt with e2fsck for the root file system"
 chroot "$ROOT" env DEB_MAINT_PARAMS=configure sh /etc/kernel/postinst.d/z50-raspi-firmware
 chroot "$ROOT" /usr/local/sbin/exovoice-dtb-fixup
 # raspi-firmware writes "root=... rw" and our raspi-extra-cmdline adds "ro": keep one, ro
 # (the root is read-only; systemd would otherwise see both and the last one wins silently).
 sed -i -E 's/(^| )rw( |$)/\1\2/; s/  +/ /g' "$FW/cmdline.txt"
-[ "$(tr ' ' '\n' < "$FW/cmdline.txt" | grep -cxE 'rw|ro')" = 1 ]
-grep -qw ro "$FW/cmdline.txt"
+[ "$(tr ' ' '\n' < "$FW/cmdline.txt" | grep -cxE 'rw|ro')" = 1 ] && grep -qw ro "$FW/cmdline.txt" \
+    || { echo "customize: cmdline.txt must say ro once and not rw: $(cat "$FW/cmdline.txt")" >&2
+         exit 1; }
 # The overlay must apply (libfdt, as the firmware does) to every supported board's tree.
 for board in bcm2837-rpi-3-b bcm2837-rpi-3-b-plus bcm2711-rpi-4-b; do
     fdtoverlay -i "$FW/$board.dtb" -o "$WORK/$board-check.dtb" "$FW/overlays/exovoice-mcp2515.dtbo"
@@ -121,8 +123,9 @@ systemctl --root="$ROOT" mask alsa-state.service alsa-restore.service \
     dpkg-db-backup.timer dpkg-db-backup.service >/dev/null 2>&1 || true
 # Every timer left must be one that writes nowhere on the root (the boot test checks the
 # running system against the same list).
-timers=$(systemctl --root="$ROOT" list-unit-files --type=timer --no-legend 2>/dev/null \
-         | awk '$2 != "masked" && $2 != "disabled" {print $1}' | sort | tr '\n' ' ')
+units=$(systemctl --root="$ROOT" list-unit-files --type=timer --no-legend) \
+    || { echo "customize: cannot list the image's timers" >&2; exit 1; }
+timers=$(echo "$units" | awk '$2 != "masked" && $2 != "disabled" {print $1}' | sort | tr '\n' ' ')
 log "timers left: ${timers:-none}"
 for t in $timers; do
     case "$t" in

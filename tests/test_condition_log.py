@@ -40,6 +40,7 @@ def test_an_hour_of_retries_every_second_is_a_handful_of_lines(
     assert lines[-1] == ("CAN interface can0 not available: over after 3600 s and 3600 "
                          "attempts (interface open)")
     assert not cond.active
+    assert {r.levelno for r in caplog.records} == {logging.WARNING}  # the end shows too
 
 
 def test_reminders_are_capped_and_a_new_outage_starts_afresh(
@@ -97,4 +98,4 @@ def test_heartbeat_without_a_listener_logs_once(tmp_path: Path,
     lines = [r.getMessage() for r in caplog.records if "heartbeat" in r.getMessage()]
     assert beat.failed >= 40 and beat.sent >= 3
     assert len(lines) == 2, lines
-    assert "no motion process listening" in lines[0] and "over after" in lines[1]
+    assert "not delivered" in lines[0] and "over after" in lines[1]

@@ -66,13 +66,21 @@ def check_output_path(option: str, text: str, suffixes: tuple[str, ...] = ()) ->
         raise CommandError(f"{option} {text}: {parent} is not a folder")
     if not os.access(parent, os.W_OK):
         raise CommandError(f"{option} {text}: folder {parent} is not writable")
+    if path.exists() and not os.access(path, os.W_OK):
+        raise CommandError(f"{option} {text}: the file exists and is not writable")
     return path
 
 
 def _simulate(args: argparse.Namespace) -> int:
     from appliance.motion.config import load_motion_config
     from appliance.motion.plot import PlotEvent, plot_run
-    from appliance.motion.simulate import ScriptError, parse_script, simulate, write_csv
+    from appliance.motion.simulate import (
+        ScriptError,
+        check_script_fits,
+        parse_script,
+        simulate,
+        write_csv,
+    )
 
     if not 0 < args.duration <= 24 * 3600:
         raise CommandError(f"--duration {args.duration:g}: must be more than 0 s and at most "
@@ -86,14 +94,22 @@ def _simulate(args: argparse.Namespace) -> int:
     if plot is not None and plot.resolve() == out.resolve():
         raise CommandError("--plot and --out name the same file")
     cfg = load_motion_config(args.config, profile=args.profile)
+    try:
+        check_script_fits(script, args.duration, cfg.control_period_s)
+    except ScriptError as exc:
+        raise CommandError(str(exc)) from None
     result = simulate(cfg, script, args.duration)
-    write_csv(result, out)
-    if plot is not None:
-        events = [PlotEvent(t, intent, refused=outcome.startswith("refused"))
-                  for t, intent, outcome in result.events]
-        plot_run(result.t_s, result.q_des_deg, result.q_meas_deg, events, plot,
-                 title=f"exovoice simulate ({cfg.profile.name})", states=result.state,
-                 omega_rad_s=result.omega, r=result.r)
+    try:
+        write_csv(result, out)
+        if plot is not None:
+            events = [PlotEvent(t, intent, refused=outcome.startswith("refused"))
+                      for t, intent, outcome in result.events]
+            plot_run(result.t_s, result.q_des_deg, result.q_meas_deg, events, plot,
+                     title=f"exovoice simulate ({cfg.profile.name})", states=result.state,
+                     omega_rad_s=result.omega, r=result.r)
+    except OSError as exc:  # a full disk, a file that went read-only meanwhile, /proc
+        raise CommandError(f"cannot write {exc.filename or out}: {exc.strerror or exc}"
+                           ) from None
     for t, intent, outcome in result.events:
         print(f"{t:7.2f} s  {intent:<10} {outcome}")
     print("states:", " -> ".join(f"{s}@{t:.2f}s" for t, s, _ in result.transitions))

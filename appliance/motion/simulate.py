@@ -72,6 +72,21 @@ def parse_script(text: str, duration_s: float | None = None) -> list[tuple[float
     return events
 
 
+def check_script_fits(script: list[tuple[float, str]], duration_s: float,
+                      control_period_s: float) -> None:
+    """Refuse a run too short to tick twice, and items after its last tick (they would never
+    be applied: the run ticks at 0, dt, ..., (n - 1) dt with n = duration / dt)."""
+    n = round(duration_s / control_period_s)
+    if n < 2:
+        raise ScriptError(f"--duration {duration_s:g}: shorter than two control periods "
+                          f"({2 * control_period_s:g} s)")
+    last_tick_s = (n - 1) * control_period_s
+    for t, intent in script:
+        if t > last_tick_s + 1e-9:
+            raise ScriptError(f"script item '{t:g}:{intent}' comes after the last tick of the "
+                              f"run ({last_tick_s:g} s): lengthen --duration or drop it")
+
+
 @dataclass
 class SimulationResult:
     t_s: np.ndarray

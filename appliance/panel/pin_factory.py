@@ -14,23 +14,27 @@ class PanelUnavailable(RuntimeError):
     """No GPIO pin factory: the e-stop button and status LEDs cannot be driven."""
 
 
-HINT = ("no GPIO pin factory (not a Raspberry Pi, or lgpio missing): for bench work run "
-        "without the panel (exovoice motion --no-gpio, or [gpio] enabled = false; then "
-        "stop with `exovoice send stop`), or try it on gpiozero's mock pins with "
-        "GPIOZERO_PIN_FACTORY=mock")
+HINT = ("no GPIO pin factory: on a bench machine (not a Pi) run without the panel "
+        "(exovoice motion --no-gpio; stop with `exovoice send stop`) or on gpiozero's mock "
+        "pins (GPIOZERO_PIN_FACTORY=mock); on the appliance this is a fault of the GPIO "
+        "driver (lgpio, /dev/gpiochip*)")
 
 
 def ensure_pin_factory() -> None:
     """Load gpiozero's default pin factory (honours GPIOZERO_PIN_FACTORY) or raise
-    PanelUnavailable with HINT."""
+    PanelUnavailable: HINT plus why each factory failed (gpiozero's fallback warnings,
+    collected instead of printed, or the named factory's own error)."""
     from gpiozero import Device
-    from gpiozero.exc import BadPinFactory, PinFactoryFallback
+    from gpiozero.exc import PinFactoryFallback
 
     if Device.pin_factory is not None:
         return
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", PinFactoryFallback)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", PinFactoryFallback)
         try:
             Device.ensure_pin_factory()
-        except BadPinFactory as exc:
-            raise PanelUnavailable(f"{HINT} [{exc}]") from None
+        except Exception as exc:  # BadPinFactory, or a named factory's own error (lgpio)
+            causes = [str(w.message) for w in caught
+                      if issubclass(w.category, PinFactoryFallback)]
+            detail = "; ".join([*causes, f"{type(exc).__name__}: {exc}"])
+            raise PanelUnavailable(f"{HINT} [{detail}]") from None

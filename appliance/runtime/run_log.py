@@ -170,7 +170,9 @@ def read_run_log(paths: Iterable[Path]) -> RunLogData:
                     continue
     shape = (len(t), n)
     cpg_values = np.array(cpg, dtype=float).reshape((len(t), 2))
-    has_speed = bool(len(t)) and bool(np.isfinite(cpg_values).all())
+    # Per row: a v1 file, or a v2 line torn by a power cut, has NaN here (a gap in the
+    # figure), without hiding the rows that have the values.
+    has_speed = bool(np.isfinite(cpg_values).any())
     return RunLogData(np.array(t), state, np.array(hold, dtype=bool),
                       np.array(cmd, dtype=float).reshape(shape),
                       np.array(meas, dtype=float).reshape(shape), events,

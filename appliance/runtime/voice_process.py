@@ -80,8 +80,8 @@ class Heartbeat:
         return self
 
     def _run(self) -> None:
-        down = ConditionLog(log, f"heartbeat: no motion process listening on "
-                            f"{self.sender.path}")
+        down = ConditionLog(log, f"heartbeat to {self.sender.path} not delivered (motion "
+                            "process not listening, or not reading)")
         while True:
             try:
                 self.sender.send_control("heartbeat")

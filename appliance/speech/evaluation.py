@@ -286,7 +286,7 @@ def format_table(total: Summary, per_condition: dict[str, Summary]) -> str:
     lines = [head, "-" * len(head)]
     items = sorted(per_condition.items())
     if len(items) != 1:  # with one condition the total would repeat its row
-        items.append(("all conditions", total))
+        items.append(("total", total))
     for name, s in items:
         m = s.metrics()
         rtf = "   -" if m["rtf"] is None else f"{float(m['rtf']):6.3f}"

@@ -56,7 +56,8 @@ def parse_run_log(text: str) -> RunLog:
     for line in text.splitlines():
         parts = line.rstrip("\n").split("\t")
         try:
-            if parts[0] == "T" and len(parts) == 16:
+            # v2 lines add omega and r after the angles (18 fields); v1 lines have 16
+            if parts[0] == "T" and len(parts) in (16, 18):
                 ticks.append(TickRecord(float(parts[1]), parts[2], _truthy(parts[3]),
                                         tuple(float(v) for v in parts[4:10]),
                                         tuple(float(v) for v in parts[10:16])))  # fmt: skip

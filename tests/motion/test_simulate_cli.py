@@ -1,6 +1,7 @@
 from __future__ import annotations
 
 import csv
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -89,6 +90,7 @@ def test_csv_header_names_its_units() -> None:
     ("5:walk 0:stand", "put the items in time order"),
     ("-1:stand", "time must be >= 0 s"),
     ("nan:stand", "is not a finite number"),
+    ("0:stand 49.995:sit", "comes after the last tick of the run (49.99 s)"),
     ("inf:stand", "is not a finite number"),
 ])
 def test_script_mistakes_are_refused_before_the_run(tmp_path: Path, script: str,
@@ -96,6 +98,24 @@ def test_script_mistakes_are_refused_before_the_run(tmp_path: Path, script: str,
     proc = _run(tmp_path, "simulate", "--script", script, "--duration", "50", "--out", "x.csv")
     _one_line_error(proc, expected)
     assert not (tmp_path / "x.csv").exists()
+
+
+def test_a_run_shorter_than_two_ticks_is_refused(tmp_path: Path) -> None:
+    proc = _run(tmp_path, "simulate", "--script", "0:stand", "--duration", "0.004",
+                "--out", "x.csv", "--plot", "x.png")
+    _one_line_error(proc, "shorter than two control periods")
+
+
+def test_an_output_that_cannot_be_written_is_one_line(tmp_path: Path) -> None:
+    (tmp_path / "locked.csv").write_text("")
+    (tmp_path / "locked.csv").chmod(0o444)
+    proc = _run(tmp_path, "simulate", "--script", "0:stand", "--duration", "1",
+                "--out", "x.csv", "--plot", "/proc/x.png")
+    _one_line_error(proc, "x.png")
+    if os.geteuid() != 0:  # root may write a read-only file
+        proc = _run(tmp_path, "simulate", "--script", "0:stand", "--duration", "1",
+                    "--out", "locked.csv")
+        _one_line_error(proc, "not writable")
 
 
 @pytest.mark.parametrize("duration", ["0", "-3", "nan", "90000"])
@@ -147,5 +167,6 @@ def test_figure_shows_refused_intents_and_speed(tmp_path: Path) -> None:
                      "--duration", "20", "--out", str(tmp_path / "x.csv"),
                      "--plot", str(fig)]) == 0
     text = svg.read_text()
-    assert "refused" in text and "CPG frequency omega" in text and "upright" in text
+    assert "stand \u2717 refused" in text  # the label of the refused intent itself
+    assert "CPG frequency omega" in text and "upright" in text
     assert png.read_bytes()[:4] == b"\x89PNG"

@@ -92,9 +92,9 @@ def test_table_prints_the_totals_once() -> None:
     from appliance.speech.evaluation import Summary, format_table
 
     one = format_table(Summary(), {"(none)": Summary()})
-    assert one.count("\n") == 2 and "all conditions" not in one
+    assert one.count("\n") == 2 and "total" not in one
     two = format_table(Summary(), {"clean": Summary(), "fan5": Summary()})
-    assert two.count("all conditions") == 1 and "ALL" not in two
+    assert two.count("total") == 1 and "ALL" not in two
 
 
 def test_manifest_format_is_in_the_help_and_the_docs() -> None:

@@ -58,9 +58,10 @@ def test_unplugged_headset_is_retried_with_backoff(caplog):
     assert sleeps == [0.5, 1.0, 2.0]  # exponential backoff while it is gone
     assert mic.failures == 3
     # one line when it went, one when it came back: not one per retry
-    errors = [r for r in caplog.records if r.levelname == "ERROR"]
-    assert len(errors) == 1 and "microphone jabra unavailable" in errors[0].getMessage()
-    assert "microphone jabra unavailable: over after" in caplog.text
+    errors = [r.getMessage() for r in caplog.records if r.levelname == "ERROR"]
+    assert len(errors) == 2, errors
+    assert errors[0].startswith("microphone jabra unavailable: Input overflowed")
+    assert errors[1].startswith("microphone jabra unavailable: over after")
 
 
 def test_unknown_device_name_is_logged_and_retried():
