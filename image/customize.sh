@@ -65,14 +65,14 @@ install -m 0644 "$REPO/docs/image.md" "$ROOT/opt/exovoice/docs/" 2>/dev/null || 
 log "boot partition: overlay, config.txt, cmdline.txt, the wearer's config"
 FW=$ROOT/boot/firmware
 install -D -m 0644 "$WORK/exovoice-mcp2515.dtbo" "$FW/overlays/exovoice-mcp2515.dtbo"
-# The initramfs was built when the kernel was installed, before our fstab existed, so its
-# fsck hook found no root entry and left fsck out ("fsck not present, so skipping root file
-# system" at every boot). Rebuild it now that fstab names the ext4 root: the root is checked
-# (and repaired, fsck.repair=yes) before it is mounted. The boot test checks for it.
+# The initramfs was built when the kernel was installed, before our fstab existed; rebuild
+# it now, with FSTYPE=ext4 (image/initramfs/conf.d/exovoice) telling the fsck hook the
+# root's type, so that fsck and fsck.ext4 are in it and the root is checked (and repaired,
+# fsck.repair=yes) before it is mounted. The boot test checks for it.
 chroot "$ROOT" update-initramfs -u -k all >/dev/null
-chroot "$ROOT" sh -c 'lsinitramfs /boot/initrd.img-* | grep -q "sbin/e2fsck$"' \
-    || { echo "customize: the initramfs has no e2fsck (is / in fstab?)" >&2; exit 1; }
-log "initramfs rebuilt with e2fsck for the root file system"
+chroot "$ROOT" sh -c 'lsinitramfs /boot/initrd.img-* | grep -q "sbin/fsck$"' \
+    || { echo "customize: the initramfs has no fsck (see image/initramfs/conf.d)" >&2; exit 1; }
+log "initramfs rebuilt with fsck and fsck.ext4 for the root file system"
 chroot "$ROOT" env DEB_MAINT_PARAMS=configure sh /etc/kernel/postinst.d/z50-raspi-firmware
 chroot "$ROOT" /usr/local/sbin/exovoice-dtb-fixup
 # raspi-firmware writes "root=... rw" and our raspi-extra-cmdline adds "ro": keep one, ro
