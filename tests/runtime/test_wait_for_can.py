@@ -33,10 +33,13 @@ def test_motion_waits_for_a_missing_can_interface(tmp_path: Path) -> None:
         assert "waiting for CAN interface nosuchcan0" in text
         assert "WATCHDOG=1" in text
         assert proc.poll() is None  # still running, not exiting into a restart loop
+        time.sleep(3.5)  # a few more retries
         proc.send_signal(signal.SIGTERM)
         _, err = proc.communicate(timeout=30)
         assert proc.returncode == 0, err
         assert "not available" in err and "Traceback" not in err
+        # one line for the condition, however many retries (one a second) it took
+        assert err.count("not available") == 1, err
     finally:
         if proc.poll() is None:
             proc.kill()
