@@ -53,11 +53,11 @@ def state_segments(t_s: np.ndarray, states: Sequence[str]) -> list[tuple[float, 
     return segments
 
 
-def _label_strip(strip: object, segments: list[tuple[float, float, str]],
+def _label_strip(ax: Any, segments: list[tuple[float, float, str]],
                  events: Sequence[PlotEvent], t0: float, t1: float) -> None:
     """State names in their bands, intents at their times: never over a curve, and staggered
-    on three rows so that commands close together stay readable."""
-    ax: Any = strip
+    on three rows so that commands close together stay readable. (``ax``: a matplotlib
+    Axes, untyped because matplotlib is imported only when a figure is drawn.)"""
     ax.set_ylim(0, 1)
     ax.set_yticks([])
     ax.tick_params(labelbottom=False)
