@@ -45,6 +45,8 @@ VALIDATORS: dict[str, TableValidator] = {
     "speech": TableValidator("appliance.speech.config", "parse_speech_config"),
     "gpio": TableValidator("appliance.panel.config", "parse_gpio_config"),
     "image": TableValidator("appliance.image_config", "parse_image_config"),
+    "feedback": TableValidator("appliance.feedback.config", "check_feedback_config",
+                               whole_file=True),
 }
 
 #: BCM GPIO of the fault LED when the [gpio] table cannot be read (docs/image.md wiring).

@@ -83,6 +83,12 @@ class Section:
             out[name] = Section(value, self.key(name), self.source)
         return out
 
+    def raw_items(self) -> dict[str, Any]:
+        """All keys with their unchecked values, for user-named keys (a prompt list's
+        outcomes); the caller validates each."""
+        self._used.update(self._data)
+        return dict(self._data)
+
     def number(
         self,
         name: str,

@@ -32,7 +32,7 @@ from appliance.motion.fsm import (
     WALKING_STATES,
     FsmModel,
     build_machine,
-    refusal_reason,
+    refusal,
 )
 from appliance.motion.joints import N_JOINTS, TYPE_OF_JOINT
 from appliance.motion.limits import SafetyLimiter
@@ -51,6 +51,9 @@ _PLAUSIBLE_VELOCITY_DEG_S = 1000.0
 class IntentResult:
     accepted: bool
     reason: str = ""
+    #: The kind of refusal (``fsm.Refusal.code``, or the motion process's own): what the
+    #: wearer is told in a few words. "" when accepted.
+    code: str = ""
 
     def as_text(self) -> str:
         return "accepted" if self.accepted else f"refused: {self.reason}"
@@ -143,22 +146,22 @@ class MotionController:
     def handle_intent(self, intent: object) -> IntentResult:
         """Apply a voice intent now; never raises, never moves unless the FSM allows it."""
         if not isinstance(intent, str) or intent not in INTENTS:
-            return IntentResult(False, f"unknown intent {intent!r}")
-        reason = refusal_reason(self.state, intent, latched=self._latched,
-                                fault_reason=self.fault_reason)
-        if reason is not None:
-            return IntentResult(False, reason)
+            return IntentResult(False, f"unknown intent {intent!r}", "unknown_intent")
+        refused = refusal(self.state, intent, latched=self._latched,
+                          fault_reason=self.fault_reason)
+        if refused is not None:
+            return IntentResult(False, refused.text, refused.code)
         if intent in ("speed_up", "slow_down"):
             change = self.cpg.propose_speed(intent)
             if not change.accepted:
-                return IntentResult(False, change.reason)
+                return IntentResult(False, change.reason, "speed_limit")
             self.cpg.apply_speed(change)
         try:
             getattr(self._fsm, intent)()
         except MachineError as exc:  # the table and the machine disagree: refuse, log loudly
             log.error("motion: FSM refused %s in %s despite the table: %s", intent, self.state,
                       exc)
-            return IntentResult(False, f"not allowed in state {self.state}")
+            return IntentResult(False, f"not allowed in state {self.state}", "still_moving")
         return IntentResult(True)
 
     def fault(self, reason: str) -> None:

@@ -51,7 +51,7 @@ REJECTION_KINDS: Final = (
     "oversize", "empty", "not_utf8", "not_json", "not_object", "duplicate_key",
     "unknown_field", "missing_field", "bad_version", "bad_type", "bad_field_type",
     "out_of_range", "unknown_intent", "bad_source", "stale", "future", "replayed",
-    "low_confidence",
+    "low_confidence", "unknown_outcome",
 )
 
 
@@ -118,8 +118,9 @@ def _is_number(value: Any) -> bool:
     return isinstance(value, int | float) and not isinstance(value, bool)
 
 
-def decode_message(data: bytes, max_bytes: int) -> Message:
-    """Parse and validate one datagram's bytes (schema only; freshness is checked later)."""
+def parse_json_object(data: bytes, max_bytes: int) -> dict[str, Any]:
+    """The strict first half of every datagram decoder here (intents, feedback outcomes):
+    bounded size, UTF-8, one JSON object, no duplicate keys, no NaN/Infinity."""
     if len(data) > max_bytes:
         raise MessageRejected("oversize", f"{len(data)} bytes > {max_bytes}")
     if not data:
@@ -136,6 +137,12 @@ def decode_message(data: bytes, max_bytes: int) -> Message:
         raise MessageRejected("not_json", "not a JSON document") from None
     if not isinstance(body, dict):
         raise MessageRejected("not_object", f"top level is {type(body).__name__}")
+    return body
+
+
+def decode_message(data: bytes, max_bytes: int) -> Message:
+    """Parse and validate one datagram's bytes (schema only; freshness is checked later)."""
+    body = parse_json_object(data, max_bytes)
 
     kind = body.get("type")
     if "v" not in body:
@@ -228,7 +235,9 @@ class RejectionLog:
     visible without one line per datagram.
     """
 
-    def __init__(self, logger: logging.Logger, period_s: float = 10.0) -> None:
+    def __init__(self, logger: logging.Logger, period_s: float = 10.0,
+                 what: str = "intent socket") -> None:
+        self.what = what
         self.counts: Counter[str] = Counter()
         self._logger = logger
         self._period_s = period_s
@@ -244,7 +253,7 @@ class RejectionLog:
         if last is None or now - last >= self._period_s:
             n = self._unlogged.pop(kind)
             suffix = "" if last is None else f" ({n} of this kind since the last report)"
-            self._logger.warning("intent socket: refused a message: %s: %s%s", kind,
+            self._logger.warning("%s: refused a message: %s: %s%s", self.what, kind,
                                  rejection.detail, suffix)
             self._last_logged[kind] = now
 

@@ -45,6 +45,46 @@ class SocketSetupError(RuntimeError):
     """The intent socket cannot be created safely (path taken, permissions, group)."""
 
 
+def bind_datagram_socket(path: Path, group: str) -> socket.socket:
+    """A non-blocking Unix datagram socket bound at ``path``: mode 0660 from the first
+    instant, group ``group`` (or our own), parent folder created 0750. A stale socket left
+    by a previous run is replaced; anything else at the path is refused."""
+    parent = path.parent
+    if not parent.exists():
+        # Group may traverse (x) to reach the socket; others get nothing.
+        parent.mkdir(mode=0o750, parents=True, exist_ok=True)
+    with contextlib.suppress(FileNotFoundError):
+        st = path.lstat()
+        if not stat.S_ISSOCK(st.st_mode):
+            raise SocketSetupError(f"{path} exists and is not a socket; refusing to remove it")
+        path.unlink()  # stale socket from a previous run
+    sock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+    old_umask = os.umask(0o117)  # created 0660 from the first instant, no chmod race
+    try:
+        sock.bind(str(path))
+    except OSError as exc:
+        sock.close()
+        raise SocketSetupError(f"cannot bind {path}: {exc.strerror}") from None
+    finally:
+        os.umask(old_umask)
+    try:
+        os.chmod(path, SOCKET_MODE)
+        if group:
+            gid = grp.getgrnam(group).gr_gid
+            os.chown(path, -1, gid)
+            # Let the group reach the socket through the directory too.
+            os.chown(parent, -1, gid)
+    except (OSError, KeyError) as exc:
+        sock.close()
+        with contextlib.suppress(OSError):
+            path.unlink()
+        raise SocketSetupError(f"cannot restrict {path} to group {group!r}: {exc}") from None
+    sock.setblocking(False)
+    # Room for a burst of messages, not for an unbounded backlog.
+    sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 64 * 1024)
+    return sock
+
+
 class IntentServer:
     """The motion process's end: bound, permission-restricted, non-blocking."""
 
@@ -55,44 +95,7 @@ class IntentServer:
         self.freshness = FreshnessCheck(max_intent_age_s, min_confidence)
         self.rejections = RejectionLog(log)
         self.accepted_count = 0
-        self._sock = self._bind(self.path, group)
-
-    @staticmethod
-    def _bind(path: Path, group: str) -> socket.socket:
-        parent = path.parent
-        if not parent.exists():
-            # Group may traverse (x) to reach the socket; others get nothing.
-            parent.mkdir(mode=0o750, parents=True, exist_ok=True)
-        with contextlib.suppress(FileNotFoundError):
-            st = path.lstat()
-            if not stat.S_ISSOCK(st.st_mode):
-                raise SocketSetupError(f"{path} exists and is not a socket; refusing to remove it")
-            path.unlink()  # stale socket from a previous run
-        sock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
-        old_umask = os.umask(0o117)  # created 0660 from the first instant, no chmod race
-        try:
-            sock.bind(str(path))
-        except OSError as exc:
-            sock.close()
-            raise SocketSetupError(f"cannot bind {path}: {exc.strerror}") from None
-        finally:
-            os.umask(old_umask)
-        try:
-            os.chmod(path, SOCKET_MODE)
-            if group:
-                gid = grp.getgrnam(group).gr_gid
-                os.chown(path, -1, gid)
-                # Let the group reach the socket through the directory too.
-                os.chown(parent, -1, gid)
-        except (OSError, KeyError) as exc:
-            sock.close()
-            with contextlib.suppress(OSError):
-                path.unlink()
-            raise SocketSetupError(f"cannot restrict {path} to group {group!r}: {exc}") from None
-        sock.setblocking(False)
-        # Room for a burst of messages, not for an unbounded backlog.
-        sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 64 * 1024)
-        return sock
+        self._sock = bind_datagram_socket(self.path, group)
 
     def fileno(self) -> int:
         return self._sock.fileno()

@@ -263,10 +263,11 @@ class MotionProcess:
         before = controller.state
         if self._estop_latched.is_set():
             result = IntentResult(False, "e-stop latched: long-press the button or "
-                                  "`exovoice reset` first")
+                                  "`exovoice reset` first", "estop")
         elif (msg.intent == "walk" and self.config.walk_requires_voice_heartbeat
               and not self._voice_alive(now)):
-            result = IntentResult(False, "no voice heartbeat: the wearer could not say stop")
+            result = IntentResult(False, "no voice heartbeat: the wearer could not say stop",
+                                  "no_voice")
         else:
             result = controller.handle_intent(msg.intent)
             # Leaving an unlatched hold (posture was unknown) by an explicit command.
@@ -274,7 +275,8 @@ class MotionProcess:
                             and self.driver.mode is not DriveMode.POSITION)
             if leaving_hold and not self.driver.enable_position_control():
                 self._fault("position control refused by the driver")
-                result = IntentResult(False, "the exoskeleton refused position control")
+                result = IntentResult(False, "the exoskeleton refused position control",
+                                      "exo_refused")
         record = IntentRecord(msg.intent, msg.source, float(msg.confidence or 0.0), msg.t, now,
                               result.accepted, result.reason, before)
         self.intents.append(record)

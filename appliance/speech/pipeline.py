@@ -30,7 +30,7 @@ import time
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -49,6 +49,19 @@ log = logging.getLogger(__name__)
 DENOISED, RAW = 0, 1  # rows of the frame pairs the endpointer carries
 SNR_WINDOW_S = 0.2  # of the utterance after its onset, to measure its level
 SNR_WINDOW_FRAMES = round(SNR_WINDOW_S / FRAME_DURATION_S)
+
+
+#: While the appliance sounds, the partial hypothesis is checked for the wake word this often
+#: (frames) to cut the prompt short: the wearer is talking over it.
+WAKE_CHECK_FRAMES = 5
+
+
+class OwnSound(Protocol):
+    """What the pipeline needs of the appliance's own sound output (feedback.PromptPlayer)."""
+
+    def sounding(self) -> bool: ...
+
+    def cut(self) -> bool: ...
 
 
 def _cpu_clock() -> float:
@@ -82,6 +95,8 @@ class SpeechPipeline:
         self.recognizer = recognizer
         self.vocab = vocab
         self.intent_parser = intent_parser
+        #: Set by the voice process when it plays prompts (appliance.feedback).
+        self.own_sound: OwnSound | None = None
         self.gate = WakeWordGate(
             config.wake_word, window_s=config.wake_window_s,
             min_confidence=config.min_word_confidence, fillers=vocab.fillers,
@@ -150,6 +165,9 @@ class SpeechPipeline:
         self._pending_needed = 0
         self._utt_floor_db = 0.0
         self._gain_db = 0.0
+        self._sounding_until_frame = -1  # last frame during which the appliance sounded
+        self._sounding_since_frame = -1  # first frame of that sounding stretch
+        self._wake_cut = False
 
     def stats(self) -> PipelineStats:
         return PipelineStats(self._frames_in, self._processing_s, self._utterances,
@@ -196,6 +214,8 @@ class SpeechPipeline:
             events = []
             for den in self.denoiser.process(frame):
                 events += self._after_denoise(den)
+            if self.own_sound is not None:
+                self._track_own_sound()
             self._processing_s += _cpu_clock() - t0
             yield from events
         t0 = _cpu_clock()
@@ -203,6 +223,30 @@ class SpeechPipeline:
                   for out in self.endpointer.flush() if out.event is EndpointEvent.END]
         self._processing_s += _cpu_clock() - t0
         yield from events
+
+    def _track_own_sound(self) -> None:
+        """Note the frames during which the appliance sounds, and cut its prompt when the
+        wearer says the wake word over it."""
+        assert self.own_sound is not None
+        frame = self._frames_in - 1
+        if not self.own_sound.sounding():
+            return
+        if self._sounding_until_frame < frame - 1:
+            self._sounding_since_frame = frame
+        self._sounding_until_frame = frame
+        if (self.endpointer.in_utterance and not self._wake_cut
+                and frame % WAKE_CHECK_FRAMES == 0
+                and self.gate.wake[0] in (w.lower() for w in self.recognizer.partial())):
+            self._wake_cut = True
+            if self.own_sound.cut():
+                log.info("speech: wake word over a prompt: prompt cut short")
+
+    def _means_stop(self, command_text: str) -> bool:
+        return bool(self.intent_parser.parse(command_text).intent == "stop")
+
+    def _overlaps_own_sound(self, first_frame: int, last_frame: int) -> bool:
+        return (self._sounding_until_frame >= first_frame
+                and self._sounding_since_frame <= last_frame)
 
     def _after_denoise(self, den: DenoisedFrame) -> list[UtteranceEvent]:
         if (self.config.denoise.reset_on_noise_change and not self.endpointer.in_utterance
@@ -224,6 +268,7 @@ class SpeechPipeline:
         for out in self.endpointer.push(pair, score):
             if out.event is EndpointEvent.START:
                 self._utt_start_frame = self.endpointer.frame_index - len(out.frames) + 1
+                self._wake_cut = False
                 self.recognizer.start()
                 self._stream = None
                 self._pending = list(out.frames)
@@ -337,7 +382,10 @@ class SpeechPipeline:
         transcript = self.recognizer.finish(trailing_pause_s=max(pause_s, 0.0))
         decided_at_s = self._frames_in * FRAME_DURATION_S
         audio_end_s = (speech_end_frame + 1) * FRAME_DURATION_S
-        decision = self.gate.decide(transcript, decided_at_s)
+        own_sound = self.own_sound is not None and self._overlaps_own_sound(
+            self._utt_start_frame, self._frames_in - 1)
+        decision = self.gate.decide(transcript, decided_at_s, own_sound=own_sound,
+                                    is_stop=self._means_stop)
         intent = None
         nlu_prob = 0.0
         nlu_engine = ""

@@ -6,10 +6,19 @@ and unknown-word markers removed) for the NLU. Speech without the wake word neve
 NLU. An utterance that is the wake word alone ("robot," ... pause) arms the gate for
 ``window_s``: the next utterance in that window is taken as the command, once.
 Both the wake word and every command word must have at least ``min_confidence``.
+
+While the appliance itself is sounding (a spoken confirmation in the headset, see
+appliance.feedback), an utterance is the appliance's own voice unless it carries the wake
+word: the prompts never contain it (the prompt list refuses it), and several of them are
+command words ("walking", "stopping"). Such an utterance is refused as ``own_prompt`` and
+leaves an armed window as it was, with one exception: "stop" in an armed window still stops,
+because the wearer must be able to stop over any prompt and a stop can only slow the
+exoskeleton down.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 from appliance.speech.grammar import FILLER_WORDS
@@ -55,11 +64,19 @@ class WakeWordGate:
                 return i
         return -1
 
-    def decide(self, transcript: Transcript, now_s: float) -> GateDecision:
+    def decide(self, transcript: Transcript, now_s: float, *, own_sound: bool = False,
+               is_stop: Callable[[str], bool] | None = None) -> GateDecision:
+        """``own_sound``: the appliance was sounding during the utterance (see the module
+        docstring); ``is_stop``: whether a command text means "stop" (the NLU decides)."""
         words = list(transcript.words)
         armed = self._armed_until_s is not None and now_s <= self._armed_until_s
-        self._armed_until_s = None
         at = self._find_wake(words)
+        if at < 0 and own_sound:
+            spoken = " ".join(w.text.lower() for w in words
+                              if w.text.lower() not in self.ignorable)
+            if not (armed and spoken and is_stop is not None and is_stop(spoken)):
+                return GateDecision(False, (), "own_prompt", False)
+        self._armed_until_s = None
         if at < 0:
             if not armed:
                 return GateDecision(False, (), "no_wake_word", False)
