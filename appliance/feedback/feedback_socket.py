@@ -117,7 +117,7 @@ class OutcomeReceiver:
     def __init__(self, path: Path, group: str = "") -> None:
         self.path = Path(path)
         self.rejections = RejectionLog(log, what="feedback socket")
-        self._newest_t = -1.0
+        self._newest = (-1.0, -1)  # (t, seq): outcomes of one tick share their t
         self._sock = bind_datagram_socket(self.path, group)
 
     def receive(self, timeout_s: float) -> OutcomeMessage | None:
@@ -140,12 +140,12 @@ class OutcomeReceiver:
                 raise MessageRejected("stale", f"{age:.2f} s old > {MAX_AGE_S:g} s")
             if age < -0.1:
                 raise MessageRejected("future", f"stamped {-age:.3f} s in the future")
-            if msg.t <= self._newest_t:
+            if (msg.t, msg.seq) <= self._newest:
                 raise MessageRejected("replayed", f"seq {msg.seq}")
         except MessageRejected as rejection:
             self.rejections.record(rejection, now_s)
             return None
-        self._newest_t = msg.t
+        self._newest = (msg.t, msg.seq)
         return msg
 
     def close(self) -> None:

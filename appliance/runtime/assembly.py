@@ -17,6 +17,8 @@ import can
 from appliance.can.config import CanConfig, load_can_config
 from appliance.can.h3_driver import H3Driver, H3DriverConfig, open_bus
 from appliance.condition_log import ConditionLog, quiet_library_retries
+from appliance.feedback.config import FeedbackConfig, load_feedback_config
+from appliance.feedback.feedback_socket import OutcomeSender
 from appliance.motion.config import MotionConfig, load_motion_config
 from appliance.panel.config import GpioConfig, load_gpio_config
 from appliance.panel.estop_button import EStopButton
@@ -37,11 +39,12 @@ class AppConfig:
     runtime: RuntimeConfig
     can: CanConfig
     gpio: GpioConfig
+    feedback: FeedbackConfig = field(default_factory=FeedbackConfig)
 
     @classmethod
     def load(cls, path: str | Path | None) -> AppConfig:
         return cls(load_motion_config(path), load_runtime_config(path), load_can_config(path),
-                   load_gpio_config(path))
+                   load_gpio_config(path), load_feedback_config(path)[0])
 
 
 @dataclass
@@ -54,6 +57,7 @@ class MotionRuntime:
     leds: StatusLeds | None
     button: EStopButton | None
     run_log: RunLogWriter | None
+    feedback: OutcomeSender | None = None
     thread: threading.Thread | None = None
     _closed: bool = field(default=False, repr=False)
 
@@ -76,6 +80,8 @@ class MotionRuntime:
             self.leds.close()
         self.driver.close(hold=True)
         self.server.close()
+        if self.feedback is not None:
+            self.feedback.close()
         if self.run_log is not None:
             self.run_log.close()
 
@@ -119,7 +125,8 @@ def build_motion_runtime(config: AppConfig, *, interface: str | None = None,
                          channel: str | None = None, socket_path: Path | None = None,
                          run_log_path: Path | None = None, use_gpio: bool | None = None,
                          realtime: bool = True, notifier: SystemdNotifier | None = None,
-                         bus: can.BusABC | None = None) -> MotionRuntime:
+                         bus: can.BusABC | None = None,
+                         feedback_socket_path: Path | None = None) -> MotionRuntime:
     """Open everything; on any failure close what was opened (H3 left holding)."""
     rt = config.runtime
     iface = interface or config.can.interface
@@ -151,14 +158,18 @@ def build_motion_runtime(config: AppConfig, *, interface: str | None = None,
                                    backups=rt.run_log_backups,
                                    flush_period_s=rt.run_log_flush_period_s)
             undo.callback(run_log.close)
+        feedback = None
+        if config.feedback.enabled:
+            feedback = OutcomeSender(feedback_socket_path or config.feedback.socket_path)
+            undo.callback(feedback.close)
         holder: dict[str, EStopButton] = {}
         process = MotionProcess(
             config.motion, rt, driver, server, leds=leds, run_log=run_log, notifier=notifier,
             estop_pressed=lambda: holder["button"].is_pressed if "button" in holder else False,
-            realtime=realtime)
+            realtime=realtime, feedback=feedback)
         button = None
         if gpio_on:
             button = EStopButton(config.gpio, process.estop_pressed, process.reset_requested)
             holder["button"] = button
         undo.pop_all()
-    return MotionRuntime(process, driver, server, leds, button, run_log)
+    return MotionRuntime(process, driver, server, leds, button, run_log, feedback)

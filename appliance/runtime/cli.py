@@ -161,6 +161,7 @@ def register_runtime(sub: Any) -> None:
 
 def cmd_voice(args: argparse.Namespace) -> int:
     from appliance.cli import CommandError
+    from appliance.feedback.voice_feedback import open_headset_feedback
     from appliance.runtime.config import load_runtime_config
     from appliance.runtime.voice_process import VoiceProcess
     from appliance.speech.pipeline import SpeechPipeline
@@ -172,7 +173,12 @@ def cmd_voice(args: argparse.Namespace) -> int:
         pipeline = SpeechPipeline.from_config(args.config)
     except EngineUnavailable as exc:
         raise CommandError(str(exc)) from None
-    voice = VoiceProcess(pipeline, socket_path, rt.heartbeat_period_s).start()
+    feedback = None if args.no_feedback else open_headset_feedback(
+        args.config, output="clocked" if args.prompts_out else "device",
+        input_device=pipeline.config.input_device,
+        socket_path=Path(args.feedback_socket) if args.feedback_socket else None,
+        socket_group=rt.socket_group)
+    voice = VoiceProcess(pipeline, socket_path, rt.heartbeat_period_s, feedback).start()
     try:
         if args.wav_stdin:
             # One WAV path per input line, one JSON line per heard utterance, then an empty
@@ -203,6 +209,10 @@ def cmd_voice(args: argparse.Namespace) -> int:
             voice.listen(MicrophoneSource(pipeline.config.input_device))
     finally:
         voice.close()
+        if args.prompts_out and feedback is not None:
+            from appliance.feedback.session_record import write_session_prompts
+
+            write_session_prompts(feedback, Path(args.prompts_out))
     return 0
 
 
@@ -215,6 +225,13 @@ def register_voice(sub: Any) -> None:
     p.add_argument("--wav", nargs="+", metavar="FILE", help="WAV files instead of the microphone")
     p.add_argument("--wav-stdin", action="store_true",
                    help="read WAV paths from stdin, one per line (the demo's driver)")
+    p.add_argument("--no-feedback", action="store_true",
+                   help="no earcons or spoken confirmations (the LEDs still show decisions)")
+    p.add_argument("--feedback-socket", metavar="PATH",
+                   help="outcomes from the motion process (default: feedback.socket_path)")
+    p.add_argument("--prompts-out", metavar="WAV",
+                   help="no audio device: write what would have played to this WAV, and its "
+                   "list next to it (.json)")
     p.set_defaults(func=cmd_voice)
 
 

@@ -29,6 +29,8 @@ DEMO_WAV_DIR = Path(__file__).resolve().parents[1] / "speech" / "data" / "demo"
 DEMO_FEEDBACK_TIMEOUT_S = 0.25
 TRANSITIONAL = ("standing_up", "sitting_down", "initiation", "completion")
 WALK_LINGER_S = 4.0
+#: After each command: room for its spoken confirmation before the next recording plays.
+PROMPT_GAP_S = 1.2
 
 
 def demo_wavs(directory: Path = DEMO_WAV_DIR) -> list[Path]:
@@ -65,6 +67,10 @@ def run_demo(out_dir: Path, wav_dir: Path = DEMO_WAV_DIR) -> int:
         old.unlink()
     sock_dir = Path(tempfile.mkdtemp(prefix="exovoice-demo-"))
     socket_path = sock_dir / "intent.sock"
+    feedback_socket = sock_dir / "feedback.sock"
+    prompts_wav = out_dir / "prompts.wav"
+    for old in (prompts_wav, prompts_wav.with_suffix(".json")):
+        old.unlink(missing_ok=True)
 
     config = AppConfig.load(None)
     config.runtime = config.runtime.with_overrides(feedback_timeout_s=DEMO_FEEDBACK_TIMEOUT_S)
@@ -87,7 +93,7 @@ def run_demo(out_dir: Path, wav_dir: Path = DEMO_WAV_DIR) -> int:
     sim_thread.start()
     runtime = build_motion_runtime(config, interface="virtual", channel=channel,
                                    socket_path=socket_path, run_log_path=run_log,
-                                   use_gpio=True)
+                                   use_gpio=True, feedback_socket_path=feedback_socket)
     voice: subprocess.Popen[str] | None = None
     rows: list[tuple[str, str, str, str]] = []
     misheard: list[str] = []
@@ -102,7 +108,9 @@ def run_demo(out_dir: Path, wav_dir: Path = DEMO_WAV_DIR) -> int:
         # never holds the loop's GIL), fed one recording at a time.
         voice = subprocess.Popen(
             [sys.executable, "-m", "appliance.cli", "voice", "--socket", str(socket_path),
-             "--wav-stdin"], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+             "--wav-stdin", "--feedback-socket", str(feedback_socket),
+             "--prompts-out", str(prompts_wav)],
+            stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
         assert voice.stdin is not None and voice.stdout is not None
         for wav in wavs:
             n_before = len(process.intents)
@@ -129,6 +137,7 @@ def run_demo(out_dir: Path, wav_dir: Path = DEMO_WAV_DIR) -> int:
             state = _wait_motion_done(process)
             if state == "walk":
                 time.sleep(WALK_LINGER_S)
+            time.sleep(PROMPT_GAP_S)  # the confirmation plays before the next command
             expected = wav.stem.split("_", 1)[-1]  # 03_walk.wav -> walk
             if intents != [expected]:
                 misheard.append(f"{wav.name}: expected {expected}, got {intents or 'nothing'}")
@@ -163,9 +172,10 @@ def run_demo(out_dir: Path, wav_dir: Path = DEMO_WAV_DIR) -> int:
     if lat:
         print(f"intent sent -> first setpoint computed with it on the bus: "
               f"max {max(lat) * 1e3:.1f} ms over {len(lat)} intents")
+    prompts = _report_prompts(prompts_wav)
     png = out_dir / "demo.png"
     plot_run_log([run_log], png, title="exovoice demo: simulated Exo-H3, recorded commands")
-    print(f"\nwrote {run_log} and {png}")
+    print(f"\nwrote {run_log}, {png}" + (f", {prompts_wav} and its .json" if prompts else ""))
     accepted = sum(1 for r in process.intents if r.accepted)
     print(f"{accepted} of {len(process.intents)} intents accepted; "
           f"{len(rows)} recordings played")
@@ -174,8 +184,31 @@ def run_demo(out_dir: Path, wav_dir: Path = DEMO_WAV_DIR) -> int:
     # down" while already sitting is refused on purpose, to show it).
     for line in misheard:
         print(f"misheard: {line}")
-    ok = stats.faults == 0 and not misheard and accepted > 0 and final_state == "sit"
+    # Every decision was answered in the headset: one confirmation per intent.
+    answered = sum(1 for p in prompts if p["outcome"].startswith(("accepted.", "refused."))
+                   and not p["dropped"])
+    ok = (stats.faults == 0 and not misheard and accepted > 0 and final_state == "sit"
+          and answered == len(process.intents))
     if not ok:
         print(f"demo FAILED: faults {stats.faults}, misheard {len(misheard)}, "
-              f"final state {final_state}")
+              f"final state {final_state}, {answered} of {len(process.intents)} decisions "
+              "answered in the headset")
     return 0 if ok else 1
+
+
+def _report_prompts(prompts_wav: Path) -> list[dict]:
+    """Print what the headset would have played (the voice process wrote it on exit)."""
+    listing = prompts_wav.with_suffix(".json")
+    if not listing.is_file():
+        print("\nheadset: no prompts written (feedback off or its prompts unusable: see log)")
+        return []
+    rows = json.loads(listing.read_text())
+    print("\nheadset prompts (what the wearer would have heard):")
+    for r in rows:
+        start = "   -   " if r["start_s"] is None else f"{r['start_s']:7.2f}"
+        lat = r["decision_to_first_sample_ms"]
+        note = " (cut short)" if r["cut"] and not r["dropped"] else (
+            " (not played)" if r["dropped"] else "")
+        print(f"  {start} s  {r['outcome']:<26} {r['phrase'] or '(earcon)'!r}"
+              + (f"  decision -> sound {lat:.0f} ms" if lat is not None else "") + note)
+    return list(rows)

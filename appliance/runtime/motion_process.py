@@ -9,7 +9,8 @@ the H3's status burst through ``H3Driver.wait_cycle`` (local timer when bursts s
    resets (never start motion);
 3. voice heartbeat: silent too long while walking -> ``controlled_stop`` to standing;
 4. ``controller.step(measured)`` -> ``tick.q_cmd_deg`` on the bus, or hold when ``tick.hold``;
-5. after the frame is out: run log, LEDs, watchdog, young-generation GC.
+5. after the frame is out: outcomes to the voice process (what the wearer hears), run log,
+   LEDs, watchdog, young-generation GC.
 
 The e-stop does not wait for step 4: the button's callback thread sends the hold frame itself
 through the driver's lock-protected ``hold()`` (which wins over any setpoint still in flight)
@@ -23,7 +24,7 @@ import gc
 import logging
 import threading
 import time
-from collections import Counter
+from collections import Counter, deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -45,6 +46,8 @@ from appliance.can.h3_driver import (
     SetpointRefused,
     StartupError,
 )
+from appliance.feedback.feedback_socket import OutcomeSender
+from appliance.feedback.outcomes import SAFETY_OUTCOMES, intent_outcome, reset_outcome
 from appliance.motion.config import MotionConfig
 from appliance.motion.controller import IntentResult, MotionController, Tick
 from appliance.panel.status_leds import PanelStatus, StatusLeds
@@ -139,7 +142,7 @@ class MotionProcess:
                  driver: H3Driver, server: IntentServer, *, leds: StatusLeds | None = None,
                  run_log: RunLogWriter | None = None, notifier: SystemdNotifier | None = None,
                  estop_pressed: Callable[[], bool] | None = None,
-                 realtime: bool = True) -> None:
+                 realtime: bool = True, feedback: OutcomeSender | None = None) -> None:
         self.motion_config = motion_config
         self.config = runtime_config
         self.driver = driver
@@ -147,6 +150,10 @@ class MotionProcess:
         self.leds = leds
         self.run_log = run_log
         self.notifier = notifier or SystemdNotifier(address="")
+        self.feedback = feedback
+        #: (outcome, decision time) waiting for the tick's frame to be out; appended from
+        #: any thread (deque appends are atomic), sent only by the loop after the frame.
+        self._outcomes: deque[tuple[str, float]] = deque(maxlen=32)
         self._estop_is_pressed = estop_pressed or (lambda: False)
         self._realtime = realtime
         self.controller: MotionController | None = None
@@ -173,6 +180,7 @@ class MotionProcess:
         self.driver.hold()  # lock-protected; once out, no setpoint can follow it
         self.stats.estop_hold_latency_s.append(time.perf_counter() - t_press)
         self.stats.estop_presses += 1
+        self._announce(SAFETY_OUTCOMES["estop"])
         if self.leds is not None:
             self.leds.set_estop(True)
         log.warning("E-STOP pressed: hold sent; intents refused until reset")
@@ -201,12 +209,25 @@ class MotionProcess:
         if self.run_log is not None:
             self.run_log.event(self._t(), kind, text)
 
-    def _fault(self, reason: str) -> None:
+    def _announce(self, outcome: str, decided_s: float | None = None) -> None:
+        """Queue an outcome for the wearer's headset (sent after this tick's frame)."""
+        if self.feedback is not None:
+            self._outcomes.append((outcome, time.monotonic() if decided_s is None
+                                   else decided_s))
+
+    def _send_outcomes(self) -> None:
+        feedback = self.feedback
+        while feedback is not None and self._outcomes:
+            feedback.send(*self._outcomes.popleft())  # non-blocking, never raises
+
+    def _fault(self, reason: str, outcome: str | None = SAFETY_OUTCOMES["fault"]) -> None:
         assert self.controller is not None
         self.driver.hold()
         if not (self.controller.latched and self.controller.state == "held"):
             self.stats.faults += 1
             self._event("fault", reason, logging.WARNING)
+            if outcome is not None:
+                self._announce(outcome)
         self.controller.fault(reason)
 
     def _voice_alive(self, now: float) -> bool:
@@ -280,6 +301,7 @@ class MotionProcess:
         record = IntentRecord(msg.intent, msg.source, float(msg.confidence or 0.0), msg.t, now,
                               result.accepted, result.reason, before)
         self.intents.append(record)
+        self._announce(intent_outcome(msg.intent, result.accepted, result.code), now)
         if result.accepted:
             self._pending_first_frame.append(record)
             self._event("accepted", f"{msg.intent} from {msg.source} in {before}")
@@ -308,6 +330,7 @@ class MotionProcess:
                     DriveMode.POSITION) and not self.driver.enable_position_control():
                 self._fault("position control refused after reset")
                 result = IntentResult(False, "the exoskeleton refused position control")
+        self._announce(reset_outcome(result.accepted))
         self._event("reset" if result.accepted else "reset_refused",
                     f"{why}: {result.as_text()} (state {controller.state})",
                     logging.INFO if result.accepted else logging.WARNING)
@@ -370,14 +393,15 @@ class MotionProcess:
 
             for event in cycle.events:
                 if isinstance(event, FAULT_EVENTS):
-                    self._fault(describe_event(event))
+                    self._fault(describe_event(event), SAFETY_OUTCOMES[
+                        "feedback_lost" if isinstance(event, FeedbackLost) else "fault"])
                 else:
                     self._event(type(event).__name__, describe_event(event))
 
             if self._estop_latched.is_set() and not (controller.latched
                                                      and controller.state == "held"):
                 self._event("estop", "e-stop latched: holding until reset", logging.WARNING)
-                self._fault("e-stop pressed")
+                self._fault("e-stop pressed", None)  # announced by the button's callback
             if self._reset_requested.is_set():
                 self._reset_requested.clear()
                 self._do_reset("long press of the e-stop button")
@@ -394,6 +418,7 @@ class MotionProcess:
                     f"voice process silent for {silent:.1f} s (> {cfg.heartbeat_timeout_s:g} s)")
                 self._event("voice_lost", f"voice heartbeat lost while walking: controlled "
                             f"stop to standing ({result.as_text()})", logging.WARNING)
+                self._announce(SAFETY_OUTCOMES["voice_lost"])
 
             fb = cycle.latest_feedback
             if fb is not None:
@@ -429,6 +454,8 @@ class MotionProcess:
             for record in self._pending_first_frame:
                 record.first_frame_s = sent_mono
             self._pending_first_frame.clear()
+            if self._outcomes:
+                self._send_outcomes()
             self.last_tick = tick
             if tick.state != self._last_state:
                 self._last_state = tick.state

@@ -16,6 +16,8 @@ from pathlib import Path
 from typing import Any
 
 from appliance.condition_log import ConditionLog
+from appliance.feedback.outcomes import MOTION_LINK_LOST
+from appliance.feedback.voice_feedback import HeadsetFeedback, local_outcome
 from appliance.runtime.intent_protocol import KNOWN_INTENTS
 from appliance.runtime.intent_socket import IntentSender
 
@@ -44,6 +46,7 @@ class SocketPublisher:
     heard: list[HeardCommand] = field(default_factory=list)
     send_failures: int = 0
     audio_name: str = ""
+    feedback: HeadsetFeedback | None = None
 
     def publish(self, event: Any) -> None:
         intent = event.intent
@@ -62,14 +65,22 @@ class SocketPublisher:
                  "" if sent or intent is None else " (not sent)")
         self.heard.append(HeardCommand(event.text, intent, float(event.confidence),
                                        event.reason, sent, self.audio_name))
+        if self.feedback is not None:
+            outcome = local_outcome(event)
+            if intent is not None and not sent:
+                outcome = MOTION_LINK_LOST  # heard, but nobody could act on it
+            if outcome is not None:
+                self.feedback.announce(outcome)
 
 
 class Heartbeat:
     """Sends a heartbeat every ``period_s`` from a thread until stopped."""
 
-    def __init__(self, socket_path: Path, period_s: float) -> None:
+    def __init__(self, socket_path: Path, period_s: float,
+                 feedback: HeadsetFeedback | None = None) -> None:
         self.sender = IntentSender(socket_path, SOURCE)
         self.period_s = period_s
+        self.feedback = feedback
         self.sent = 0
         self.failed = 0
         self._stop = threading.Event()
@@ -89,6 +100,9 @@ class Heartbeat:
                 down.cleared("the motion process listens again")
             except OSError as exc:
                 self.failed += 1  # motion process not (yet) listening: keep trying
+                if not down.active and self.sent and self.feedback is not None:
+                    # It was listening and went away: tell the wearer once per outage.
+                    self.feedback.announce(MOTION_LINK_LOST)
                 down.failing(exc)
             if self._stop.wait(self.period_s):
                 return
@@ -101,15 +115,23 @@ class Heartbeat:
 
 
 class VoiceProcess:
-    """Speech pipeline + socket publisher + heartbeat."""
+    """Speech pipeline + socket publisher + heartbeat, and optionally the headset feedback
+    (whose player the pipeline then consults, so it never acts on the appliance's own voice).
+    """
 
-    def __init__(self, pipeline: Any, socket_path: Path, heartbeat_period_s: float) -> None:
+    def __init__(self, pipeline: Any, socket_path: Path, heartbeat_period_s: float,
+                 feedback: HeadsetFeedback | None = None) -> None:
         self.pipeline = pipeline
+        self.feedback = feedback
+        if feedback is not None:
+            pipeline.own_sound = feedback.player
         self.sender = IntentSender(socket_path, SOURCE)
-        self.publisher = SocketPublisher(self.sender)
-        self.heartbeat = Heartbeat(socket_path, heartbeat_period_s)
+        self.publisher = SocketPublisher(self.sender, feedback=feedback)
+        self.heartbeat = Heartbeat(socket_path, heartbeat_period_s, feedback)
 
     def start(self) -> VoiceProcess:
+        if self.feedback is not None:
+            self.feedback.start()
         self.heartbeat.start()
         return self
 
@@ -136,3 +158,5 @@ class VoiceProcess:
     def close(self) -> None:
         self.heartbeat.stop()
         self.sender.close()
+        if self.feedback is not None:
+            self.feedback.close()
