@@ -90,6 +90,7 @@ class SoundDeviceOutput:
                 self._close_stream()
                 try:
                     self._stream = self._open()
+                    self.player.output_available = True
                     self._down.cleared("open")
                     self.opened.set()
                 except Exception as exc:  # PortAudioError, LookupError, AudioReadError
@@ -97,6 +98,7 @@ class SoundDeviceOutput:
             self._stop.wait(REOPEN_PERIOD_S)
 
     def _close_stream(self) -> None:
+        self.player.output_available = False
         if self._stream is not None:
             try:
                 self._stream.close()
@@ -124,6 +126,7 @@ class ClockedOutput:
         self._thread = threading.Thread(target=self._run, name="clocked-output", daemon=True)
 
     def start(self) -> ClockedOutput:
+        self.player.output_available = True
         self._thread.start()
         return self
 

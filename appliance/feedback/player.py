@@ -16,6 +16,7 @@ talking. Cuts fade over 5 ms rather than click.
 from __future__ import annotations
 
 import logging
+import math
 import threading
 import time
 from collections import deque
@@ -32,6 +33,9 @@ log = logging.getLogger(__name__)
 FADE_S = 0.005
 MAX_QUEUED = 3
 HISTORY = 256
+#: Blocks of output whose loudest is the echo reference: covers the output -> microphone
+#: delay (device buffers, 10-60 ms) without knowing it exactly.
+REFERENCE_BLOCKS = 8
 
 
 @dataclass
@@ -62,7 +66,11 @@ class PromptPlayer:
         self._queue: deque[tuple[PlayedPrompt, np.ndarray]] = deque()
         self._device_samples = 0
         self._last_sound_sample = -(10**12)  # device position of the last non-silent sample
+        self._levels: deque[float] = deque([0.0] * REFERENCE_BLOCKS, maxlen=REFERENCE_BLOCKS)
         self.history: deque[PlayedPrompt] = deque(maxlen=HISTORY)
+        #: Set by the output edge while a device pulls samples. Without one nothing plays,
+        #: and nothing is queued to wait for a device that may never come.
+        self.output_available = False
 
     # -- control (any thread) ---------------------------------------------------------------
     def play(self, outcome: str, decided_s: float | None = None) -> PlayedPrompt | None:
@@ -74,6 +82,9 @@ class PromptPlayer:
         entry = (item, self.bank.sounds[outcome])
         with self._lock:
             self.history.append(item)
+            if not self.output_available:
+                item.dropped = True
+                return item
             current = self._current
             if current is not None and current[0].outcome in URGENT and outcome not in URGENT:
                 self._queue.append(entry)  # a safety message finishes first
@@ -113,6 +124,12 @@ class PromptPlayer:
             return (self._current is not None or bool(self._queue)
                     or self._device_samples - self._last_sound_sample <= self.echo_tail_samples)
 
+    def reference_db(self) -> float:
+        """The loudest recent output block (dB re 1 LSB^2): what the microphone may be
+        hearing of the appliance now (speech.echo_gate)."""
+        with self._lock:
+            return max(self._levels)
+
     @property
     def device_samples(self) -> int:
         return self._device_samples
@@ -151,4 +168,9 @@ class PromptPlayer:
                     self._fade_left = 0
             if written:
                 self._last_sound_sample = self._device_samples + written
+                x = out[:written].astype(np.float32)
+                self._levels.append(10.0 * math.log10(float(np.mean(x * x)) * written / n
+                                                      + 1.0))
+            else:
+                self._levels.append(0.0)
             self._device_samples += n

@@ -51,6 +51,13 @@ def register(subparsers: Any) -> None:
     p.add_argument("--plot", metavar="PNG", default=None,
                    help="write the DET curve (false accepts vs false rejects over the "
                         "threshold; engines that score classes: embedding)")
+    p.add_argument("--prompts-leak-db", type=float, default=None, metavar="DB",
+                   help="play the spoken feedback where it would have played and mix it "
+                        "into the microphone signal this many dB down (e.g. -20); every file "
+                        "is followed by 2.5 s of its background")
+    p.add_argument("--pad-s", type=float, default=None, metavar="S",
+                   help="follow every file by this much of its background (the baseline "
+                        "for --prompts-leak-db: same audio, no prompts)")
     p.set_defaults(func=cmd_eval_speech)
 
     p = subparsers.add_parser("models", help="speech model management")
@@ -136,7 +143,23 @@ def cmd_eval_speech(args: argparse.Namespace) -> int:
     except ManifestError as exc:
         raise CommandError(str(exc)) from None
     pipeline = _pipeline(args, denoise=False if args.no_denoise else None)
-    evaluator = FileEvaluator(pipeline)
+    bank = None
+    if args.prompts_leak_db is not None:
+        if not -60.0 <= args.prompts_leak_db <= 0.0:
+            raise CommandError("--prompts-leak-db must be within -60 .. 0")
+        from appliance.feedback.config import load_feedback_config
+        from appliance.feedback.prompt_bank import PromptError, load_prompt_bank
+
+        fb, language = load_feedback_config(args.config)
+        try:
+            bank = load_prompt_bank(language, fb.prompts_dir, fb.volume_db)
+        except PromptError as exc:
+            raise CommandError(str(exc)) from None
+    pad_s = args.pad_s if args.pad_s is not None else (2.5 if bank is not None else 0.0)
+    if not 0.0 <= pad_s <= 10.0:
+        raise CommandError("--pad-s must be within 0 .. 10")
+    evaluator = FileEvaluator(pipeline, prompts=bank, leak_db=args.prompts_leak_db or 0.0,
+                              pad_s=pad_s)
     bar = ProgressBar(len(rows))
 
     def run(row: Any) -> Any:
@@ -151,7 +174,11 @@ def cmd_eval_speech(args: argparse.Namespace) -> int:
     dn = pipeline.config.denoise
     denoise = ("raw audio" if not dn.enabled else "denoised" if dn.raw_min_snr_db <= 0
                else f"denoised, raw above {dn.raw_min_snr_db:g} dB over the background")
-    print(f"engine {pipeline.engine}, {denoise}, {len(rows)} files")
+    feedback = ("" if bank is None else
+                f", prompts mixed in {args.prompts_leak_db:g} dB down "
+                f"({len(evaluator.played)} played)")
+    padding = f", {pad_s:g} s of background after each file" if pad_s else ""
+    print(f"engine {pipeline.engine}, {denoise}, {len(rows)} files{feedback}{padding}")
     print(format_table(total, per_condition))
     print()
     print(format_table(total, per_intent(trials)).replace("condition", "intent   ", 1))

@@ -37,6 +37,7 @@ import numpy as np
 from appliance.speech.capture import FRAME_DURATION_S, FRAME_SAMPLES, AudioSource
 from appliance.speech.config import SpeechConfig, load_speech_config
 from appliance.speech.denoise import DenoisedFrame, RnnoiseDenoiser
+from appliance.speech.echo_gate import EchoGate
 from appliance.speech.endpoint import Endpointer, EndpointEvent
 from appliance.speech.events import Publisher, Timings, UtteranceEvent
 from appliance.speech.grammar import CommandVocabulary
@@ -60,6 +61,8 @@ class OwnSound(Protocol):
     """What the pipeline needs of the appliance's own sound output (feedback.PromptPlayer)."""
 
     def sounding(self) -> bool: ...
+
+    def reference_db(self) -> float: ...
 
     def cut(self) -> bool: ...
 
@@ -153,6 +156,7 @@ class SpeechPipeline:
         self.endpointer = Endpointer(self.config.endpoint, self._is_complete)
         self.level_gate = NoiseFloorGate(self.config.endpoint.noise_floor_window_s,
                                          self.config.endpoint.noise_floor_margin_db)
+        self.echo_gate = EchoGate()
         self.gate.reset()
         self.recognizer.reset()
         self._frames_in = 0
@@ -262,6 +266,10 @@ class SpeechPipeline:
         # floor at 0 dB for the first second) is not a measurement of the background.
         score = self.level_gate.score(den.raw, den.speech_prob,
                                       track_floor=not self.endpointer.in_utterance)
+        if self.own_sound is not None and score > 0.0 and self.own_sound.sounding():
+            score *= self.echo_gate.factor(frame_level_db(den.raw),
+                                           self.own_sound.reference_db(),
+                                           self.endpointer.in_utterance)
         # Both streams travel through the endpointer (row 0 denoised, row 1 raw); which one
         # the recogniser hears is chosen per utterance (see ``_choose_stream``).
         pair = np.stack((den.samples, den.raw))
@@ -367,6 +375,11 @@ class SpeechPipeline:
         """
         dn = self.config.denoise
         if not dn.enabled:
+            return RAW
+        if self.own_sound is not None and self._sounding_until_frame >= self._utt_start_frame:
+            # The background is the appliance's own voice: RNNoise keeps speech, so it does
+            # not remove a prompt, and its artefacts cost the wearer's words (measured:
+            # "robot stop" over a prompt 20 dB down was lost when denoised, heard when raw).
             return RAW
         if dn.raw_min_snr_db <= 0 or peak_db is None:
             return DENOISED

@@ -91,7 +91,7 @@ def tolerant_config() -> AppConfig:
 
 class Rig:
     def __init__(self, tmp: Path, posture: str = "sit", *, config: AppConfig | None = None,
-                 realtime: bool = True) -> None:
+                 realtime: bool = True, feedback_socket_path: Path | None = None) -> None:
         self.old_factory = Device.pin_factory
         Device.pin_factory = MockFactory()
         self.pins = Device.pin_factory
@@ -108,7 +108,8 @@ class Rig:
         self.runtime: MotionRuntime = build_motion_runtime(
             self.config, interface="virtual", channel=self.channel,
             socket_path=self.socket_path, run_log_path=self.run_log_path, use_gpio=True,
-            realtime=realtime)
+            realtime=realtime,
+            feedback_socket_path=feedback_socket_path or tmp / "feedback.sock")
         self.runtime.start_thread()
         if not self.runtime.process.wait_started(10.0):
             raise RuntimeError("motion process did not start")
