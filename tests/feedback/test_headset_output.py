@@ -50,7 +50,7 @@ class FakeSd:
     def query_devices(self) -> list[dict]:
         return self.devices
 
-    def OutputStream(self, **kwargs: Any) -> FakeStream:  # noqa: N802 (sounddevice's name)
+    def OutputStream(self, **kwargs: Any) -> FakeStream:
         stream = FakeStream(**kwargs)
         self.streams.append(stream)
         return stream
