@@ -37,7 +37,7 @@ import numpy as np
 from appliance.speech.capture import FRAME_DURATION_S, FRAME_SAMPLES, AudioSource
 from appliance.speech.config import SpeechConfig, load_speech_config
 from appliance.speech.denoise import DenoisedFrame, RnnoiseDenoiser
-from appliance.speech.echo_gate import EchoGate
+from appliance.speech.echo_gate import SUPPRESSED_GAIN, EchoGate
 from appliance.speech.endpoint import Endpointer, EndpointEvent
 from appliance.speech.events import Publisher, Timings, UtteranceEvent
 from appliance.speech.grammar import CommandVocabulary
@@ -266,13 +266,25 @@ class SpeechPipeline:
         # floor at 0 dB for the first second) is not a measurement of the background.
         score = self.level_gate.score(den.raw, den.speech_prob,
                                       track_floor=not self.endpointer.in_utterance)
-        if self.own_sound is not None and score > 0.0 and self.own_sound.sounding():
-            score *= self.echo_gate.factor(frame_level_db(den.raw),
-                                           self.own_sound.reference_db(),
-                                           self.endpointer.in_utterance)
         # Both streams travel through the endpointer (row 0 denoised, row 1 raw); which one
         # the recogniser hears is chosen per utterance (see ``_choose_stream``).
         pair = np.stack((den.samples, den.raw))
+        if self.own_sound is not None and self.own_sound.sounding():
+            echo = self.echo_gate.factor(frame_level_db(den.raw),
+                                         self.own_sound.reference_db(),
+                                         self.endpointer.in_utterance,
+                                         self.level_gate.floor_db)
+            score *= echo
+            if echo < 1.0 and not self.endpointer.in_utterance:
+                # Echo suppression before the wearer speaks: a frame that is the appliance's
+                # own prompt is not heard. The preroll before the wearer's first word was
+                # such frames, and the grammar decoder, anchored at the utterance start, lost
+                # the command behind them. Inside an utterance nothing is attenuated: the
+                # wearer's soft sounds would go with the prompt's. (Restoring the last 150 ms
+                # before the opening, for a soft first consonant, brought prompt back in
+                # front of "robot" and lost 8 of 8 commands.)
+                gain = SUPPRESSED_GAIN + (1.0 - SUPPRESSED_GAIN) * echo
+                pair = np.rint(pair * gain).astype(np.int16)
         for out in self.endpointer.push(pair, score):
             if out.event is EndpointEvent.START:
                 self._utt_start_frame = self.endpointer.frame_index - len(out.frames) + 1

@@ -18,6 +18,13 @@ def bank():  # type: ignore[no-untyped-def]
     return load_prompt_bank(load_prompt_list().language("en"))
 
 
+def device_player(bank, **kw) -> PromptPlayer:  # type: ignore[no-untyped-def]
+    """A player whose output edge is open (the fake stream below pulls it)."""
+    player = PromptPlayer(bank, **kw)
+    player.output_available = True
+    return player
+
+
 def pull(player: PromptPlayer, seconds: float) -> np.ndarray:
     blocks = []
     for _ in range(round(seconds * player.rate_hz / BLOCK)):
@@ -28,7 +35,7 @@ def pull(player: PromptPlayer, seconds: float) -> np.ndarray:
 
 
 def test_plays_the_prompt_exactly_then_silence(bank) -> None:  # type: ignore[no-untyped-def]
-    player = PromptPlayer(bank)
+    player = device_player(bank)
     assert not player.sounding()
     item = player.play("accepted.walk", decided_s=0.0)
     assert item is not None and player.sounding()
@@ -40,7 +47,7 @@ def test_plays_the_prompt_exactly_then_silence(bank) -> None:  # type: ignore[no
 
 
 def test_echo_tail_counts_device_time(bank) -> None:  # type: ignore[no-untyped-def]
-    player = PromptPlayer(bank, echo_tail_s=0.3)
+    player = device_player(bank, echo_tail_s=0.3)
     player.play("wake")
     n = len(bank.sound("wake"))
     pull(player, (n + 0.25 * 16000) / 16000)
@@ -50,7 +57,7 @@ def test_echo_tail_counts_device_time(bank) -> None:  # type: ignore[no-untyped-
 
 
 def test_a_newer_decision_cuts_the_older_prompt_with_a_fade(bank) -> None:  # type: ignore[no-untyped-def]
-    player = PromptPlayer(bank)
+    player = device_player(bank)
     first = player.play("accepted.walk")
     pull(player, 0.1)
     second = player.play("accepted.stop")
@@ -68,7 +75,7 @@ def test_a_newer_decision_cuts_the_older_prompt_with_a_fade(bank) -> None:  # ty
 
 
 def test_safety_prompt_is_not_cut_by_an_ordinary_one(bank) -> None:  # type: ignore[no-untyped-def]
-    player = PromptPlayer(bank)
+    player = device_player(bank)
     estop = player.play("safety.estop")
     pull(player, 0.1)
     refused = player.play("refused.estop")
@@ -80,7 +87,7 @@ def test_safety_prompt_is_not_cut_by_an_ordinary_one(bank) -> None:  # type: ign
 
 
 def test_cut_silences_everything(bank) -> None:  # type: ignore[no-untyped-def]
-    player = PromptPlayer(bank, echo_tail_s=0.0)
+    player = device_player(bank, echo_tail_s=0.0)
     player.play("refused.posture_unknown")
     pull(player, 0.2)
     assert player.cut()
@@ -90,6 +97,6 @@ def test_cut_silences_everything(bank) -> None:  # type: ignore[no-untyped-def]
 
 
 def test_unknown_outcome_is_refused_not_raised(bank) -> None:  # type: ignore[no-untyped-def]
-    player = PromptPlayer(bank)
+    player = device_player(bank)
     assert player.play("accepted.fly") is None
     assert not pull(player, 0.1).any()
