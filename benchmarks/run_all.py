@@ -1,7 +1,8 @@
 """``make bench``: the quick benchmarks one after another (motion core, CAN, NLU, runtime),
 each printing what it measures here. The long ones have their own targets: ``make
-speech-bench`` (speech pipelines over the evaluation set), ``make fuzz`` (10^6 inputs per
-decoder) and ``benchmarks/hil_vcan_bench.py`` (boots the vcan VM).
+speech-bench`` (speech pipelines over the evaluation set), ``make feedback-bench`` (prompts
+in the headset), ``make fuzz`` (10^6 inputs per decoder) and
+``benchmarks/hil_vcan_bench.py`` (boots the vcan VM).
 
     .venv/bin/python benchmarks/run_all.py
 """

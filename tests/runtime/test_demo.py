@@ -21,3 +21,20 @@ def test_demo_runs_the_scripted_session(tmp_path: Path) -> None:
         assert f"  {state}\n" in out
     assert (tmp_path / "demo.png").stat().st_size > 20_000
     assert (tmp_path / "run.log").stat().st_size > 0
+    # What the headset would have played: one confirmation per decision, in order, with the
+    # refused first "sit down" told as such, and the sound itself as a WAV of the session.
+    import json
+
+    from appliance.speech.capture import read_wav
+
+    prompts = json.loads((tmp_path / "prompts.json").read_text())
+    said = [p["outcome"] for p in prompts if not p["dropped"]]
+    assert said == ["refused.already_sitting", "accepted.stand", "accepted.walk",
+                    "accepted.speed_up", "accepted.slow_down", "accepted.stop",
+                    "accepted.sit"], said
+    assert "'already sitting'" in out and "headset prompts" in out
+    audio = read_wav(tmp_path / "prompts.wav")
+    for p in prompts:
+        start = int(p["start_s"] * 16000)
+        assert abs(audio[start:start + 1600].astype(int)).max() > 1000  # a prompt sounds there
+    assert all(p["decision_to_first_sample_ms"] < 500 for p in prompts)
