@@ -247,6 +247,12 @@ def check_good_boot(b: Boot, r: Results) -> None:
             and "exovoice-voice.service" not in exited,
             "voice process waits for a microphone (says so, never exits)",
             "exited" if "exovoice-voice.service" in exited else "")
+    r.check("feedback: 31 prompts" in vj,
+            "voice process loaded and checked the shipped prompts (earcons, confirmations)",
+            next((x for x in b.journal if "feedback:" in x), "")[:200])
+    r.check(vj.count("headset output") >= 1 and "traceback" not in vj,
+            "no earpiece in the VM: the voice process says once that it runs silent",
+            next((x for x in b.journal if "headset output" in x), "")[:200])
     sched = first(b, "motion_sched")
     r.check("SCHED_FIFO" in sched, "motion process runs SCHED_FIFO", sched)
     r.check(first(b, "motion_affinity") == "3", "motion process pinned to CPU 3",
