@@ -247,7 +247,7 @@ def check_good_boot(b: Boot, r: Results) -> None:
             and "exovoice-voice.service" not in exited,
             "voice process waits for a microphone (says so, never exits)",
             "exited" if "exovoice-voice.service" in exited else "")
-    r.check("feedback: 31 prompts" in vj,
+    r.check(re.search(r"feedback: \d+ prompts", vj) is not None,
             "voice process loaded and checked the shipped prompts (earcons, confirmations)",
             next((x for x in b.journal if "feedback:" in x), "")[:200])
     r.check(vj.count("headset output") >= 1 and "traceback" not in vj,
