@@ -31,6 +31,9 @@ from appliance.feedback.prompt_bank import PromptBank
 log = logging.getLogger(__name__)
 
 FADE_S = 0.005
+#: While the wearer talks over a prompt (an utterance opened during it), the prompt goes on
+#: this much quieter until the utterance ends, or stops if the wake word is heard.
+DUCK_DB = -20.0
 MAX_QUEUED = 3
 HISTORY = 256
 #: Blocks of output whose loudest is the echo reference: covers the output -> microphone
@@ -63,6 +66,7 @@ class PromptPlayer:
         self._current: tuple[PlayedPrompt, np.ndarray] | None = None
         self._pos = 0
         self._fade_left = 0  # > 0: fading out the current prompt, then it ends
+        self._duck_gain = 1.0
         self._queue: deque[tuple[PlayedPrompt, np.ndarray]] = deque()
         self._device_samples = 0
         self._last_sound_sample = -(10**12)  # device position of the last non-silent sample
@@ -111,6 +115,12 @@ class PromptPlayer:
             self._start_fade_locked()
             return True
 
+    def duck(self, on: bool) -> None:
+        """Quieter while the wearer speaks over a prompt (the pipeline calls this when an
+        utterance opens during one, and again when it ends)."""
+        with self._lock:
+            self._duck_gain = 10.0 ** (DUCK_DB / 20.0) if on else 1.0
+
     def _start_fade_locked(self) -> None:
         assert self._current is not None
         if self._fade_left == 0:
@@ -156,9 +166,13 @@ class PromptPlayer:
                 chunk = sound[self._pos:self._pos + take]
                 if self._fade_left:
                     done = self._fade - self._fade_left
-                    gains = 1.0 - (np.arange(done, done + take) + 1) / self._fade
+                    gains = self._duck_gain * (1.0 - (np.arange(done, done + take) + 1)
+                                               / self._fade)
                     out[written:written + take] = np.rint(chunk * gains).astype(np.int16)
                     self._fade_left -= take
+                elif self._duck_gain != 1.0:
+                    out[written:written + take] = np.rint(chunk * self._duck_gain).astype(
+                        np.int16)
                 else:
                     out[written:written + take] = chunk
                 written += take

@@ -64,6 +64,8 @@ class OwnSound(Protocol):
 
     def reference_db(self) -> float: ...
 
+    def duck(self, on: bool) -> None: ...
+
     def cut(self) -> bool: ...
 
 
@@ -172,6 +174,7 @@ class SpeechPipeline:
         self._sounding_until_frame = -1  # last frame during which the appliance sounded
         self._sounding_since_frame = -1  # first frame of that sounding stretch
         self._wake_cut = False
+        self._ducked = False
 
     def stats(self) -> PipelineStats:
         return PipelineStats(self._frames_in, self._processing_s, self._utterances,
@@ -245,6 +248,11 @@ class SpeechPipeline:
             if self.own_sound.cut():
                 log.info("speech: wake word over a prompt: prompt cut short")
 
+    def _unduck(self) -> None:
+        if self._ducked and self.own_sound is not None:
+            self.own_sound.duck(False)
+        self._ducked = False
+
     def _means_stop(self, command_text: str) -> bool:
         return bool(self.intent_parser.parse(command_text).intent == "stop")
 
@@ -294,6 +302,11 @@ class SpeechPipeline:
                 self._pending = list(out.frames)
                 self._pending_needed = len(out.frames) + SNR_WINDOW_FRAMES
                 self._utt_floor_db = self._background_db(out.frames)
+                if self.own_sound is not None and self.own_sound.sounding():
+                    # The wearer talks over a prompt: it goes on 20 dB quieter, so what
+                    # follows "robot" is not decoded against it; cut if the wake word comes.
+                    self.own_sound.duck(True)
+                    self._ducked = True
                 self._maybe_choose_stream()
             elif out.event is EndpointEvent.AUDIO:
                 if self._stream is None:
@@ -305,7 +318,9 @@ class SpeechPipeline:
             elif out.event is EndpointEvent.END:
                 events.append(self._finish_utterance(out.speech_end_frame, out.reason,
                                                      _cpu_clock()))
+                self._unduck()
             elif out.event is EndpointEvent.DISCARD:
+                self._unduck()
                 self._pending = []
                 self._stream = None
                 self.recognizer.finish()

@@ -100,3 +100,17 @@ def test_unknown_outcome_is_refused_not_raised(bank) -> None:  # type: ignore[no
     player = device_player(bank)
     assert player.play("accepted.fly") is None
     assert not pull(player, 0.1).any()
+
+
+def test_duck_lowers_the_prompt_by_20_db_until_released(bank) -> None:  # type: ignore[no-untyped-def]
+    player = device_player(bank)
+    player.play("refused.posture_unknown")
+    pull(player, 0.2)
+    player.duck(True)
+    ducked = pull(player, 0.3).astype(float)
+    player.duck(False)
+    again = pull(player, 0.3).astype(float)
+    sound = bank.sound("refused.posture_unknown").astype(float)
+    assert np.allclose(ducked, np.rint(sound[3200:8000] * 0.1), atol=1)
+    assert np.array_equal(again, sound[8000:12800])
+    assert not player.history[0].cut
