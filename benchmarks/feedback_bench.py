@@ -4,10 +4,11 @@
         [--split heldout|tune] [--leak-db -20]
 
 - latency: decision -> first sample of its prompt handed to the audio device. The real motion
-  process (virtual bus + H3 simulator), the real outcome socket, the real receiver thread and
-  player, pulled by a stream thread every 10 ms the way PortAudio calls its callback.
-- loop: the motion loop's p99 tick work and the intent -> setpoint latency with sound on and
-  off, alternating blocks in one run (one process, same load).
+  process (virtual bus + H3 simulator), the real outcome socket, and in a second process (as
+  on the appliance) the real receiver thread and player, pulled by a stream thread every
+  10 ms the way PortAudio calls its callback.
+- loop: the motion loop's tick work (cycle start -> frame sent) and the intent -> setpoint
+  latency with sound on and off, alternating blocks in one run (same processes, same load).
 - recognition: eval-speech on the split's clean, fan 5 dB and non-command files, each file
   followed by 2.5 s of its own background: prompts off vs prompts played where they would be
   and mixed into the microphone signal ``--leak-db`` down (appliance.feedback.echo_path).
@@ -42,8 +43,36 @@ def _rig(tmp: Path, feedback_socket: Path):  # type: ignore[no-untyped-def]
     return Rig(tmp, feedback_socket_path=feedback_socket)
 
 
-def bench_latency(n: int = 200) -> None:
-    import tempfile
+class VoiceSide:
+    """The voice process's feedback half (receiver thread, player, a stream pulling it every
+    10 ms like PortAudio) in a child process, as on the appliance: its threads must not share
+    the motion loop's interpreter lock, or the benchmark measures the GIL, not the design."""
+
+    def __init__(self, sock: Path, out: Path) -> None:
+        import subprocess
+
+        self.out = out
+        self.stop_file = out.with_suffix(".stop")
+        self.proc = subprocess.Popen([sys.executable, __file__, "voice-side", str(sock),
+                                      str(out)])
+        deadline = time.monotonic() + 20.0
+        while not sock.exists():
+            if time.monotonic() > deadline or self.proc.poll() is not None:
+                raise RuntimeError("the voice side did not start")
+            time.sleep(0.05)
+
+    def finish(self) -> list[dict]:
+        import json
+
+        self.stop_file.touch()
+        self.proc.wait(timeout=20.0)
+        return list(json.loads(self.out.read_text()))
+
+
+def run_voice_side(sock: str, out: str) -> int:
+    """The child of ``VoiceSide``: runs until the stop file appears, then writes the player's
+    history (monotonic times are comparable across processes on one machine)."""
+    import json
 
     from appliance.feedback.config import load_feedback_config
     from appliance.feedback.feedback_socket import OutcomeReceiver
@@ -53,11 +82,25 @@ def bench_latency(n: int = 200) -> None:
 
     cfg, language = load_feedback_config(None)
     bank = load_prompt_bank(language, None, cfg.volume_db)
+    player = PromptPlayer(bank, cfg.echo_tail_s)
+    feedback = HeadsetFeedback(cfg, player, OutcomeReceiver(Path(sock)), PulledStream(player))
+    feedback.start()
+    stop = Path(out).with_suffix(".stop")
+    while not stop.exists():
+        time.sleep(0.05)
+    feedback.close()
+    Path(out).write_text(json.dumps([
+        {"outcome": p.outcome, "decided_s": p.decided_s, "first_sample_s": p.first_sample_s}
+        for p in player.history]))
+    return 0
+
+
+def bench_latency(n: int = 200) -> None:
+    import tempfile
+
     with tempfile.TemporaryDirectory() as tmp:
         sock = Path(tmp) / "feedback.sock"
-        player = PromptPlayer(bank, cfg.echo_tail_s)
-        feedback = HeadsetFeedback(cfg, player, OutcomeReceiver(sock), PulledStream(player))
-        feedback.start()
+        voice = VoiceSide(sock, Path(tmp) / "played.json")
         rig = _rig(Path(tmp), sock)
         try:
             rig.heartbeats()
@@ -68,9 +111,9 @@ def bench_latency(n: int = 200) -> None:
             time.sleep(0.3)
         finally:
             rig.close()
-            feedback.close()
-    lat = [(p.first_sample_s - p.decided_s) * 1e3 for p in player.history
-           if p.first_sample_s is not None and p.decided_s is not None]
+            played = voice.finish()
+    lat = [(p["first_sample_s"] - p["decided_s"]) * 1e3 for p in played
+           if p["first_sample_s"] is not None and p["decided_s"] is not None]
     print(f"latency: decision -> first sample handed to the device, {len(lat)} of {n} "
           f"decisions: p50 {pct(lat, 50):.1f} ms, p95 {pct(lat, 95):.1f} ms, "
           f"max {max(lat):.1f} ms (target p95 <= 50 ms)")
@@ -101,24 +144,14 @@ class PulledStream:
         self._thread.join(timeout=1.0)
 
 
-def bench_loop(blocks: int = 6, per_block: int = 40) -> None:
+def bench_loop(blocks: int = 10, per_block: int = 40) -> None:
     import tempfile
 
-    from appliance.feedback.config import load_feedback_config
-    from appliance.feedback.feedback_socket import OutcomeReceiver
-    from appliance.feedback.player import PromptPlayer
-    from appliance.feedback.prompt_bank import load_prompt_bank
-    from appliance.feedback.voice_feedback import HeadsetFeedback
-
-    cfg, language = load_feedback_config(None)
-    bank = load_prompt_bank(language, None, cfg.volume_db)
     results: dict[bool, dict[str, list[float]]] = {True: {"work": [], "lat": []},
                                                    False: {"work": [], "lat": []}}
     with tempfile.TemporaryDirectory() as tmp:
         sock = Path(tmp) / "feedback.sock"
-        player = PromptPlayer(bank, cfg.echo_tail_s)
-        feedback = HeadsetFeedback(cfg, player, OutcomeReceiver(sock), PulledStream(player))
-        feedback.start()
+        voice = VoiceSide(sock, Path(tmp) / "played.json")
         rig = _rig(Path(tmp), sock)
         sender = rig.process.feedback
         try:
@@ -147,9 +180,11 @@ def bench_loop(blocks: int = 6, per_block: int = 40) -> None:
             rig.wait_state("stand", 8.0)
         finally:
             rig.close()
-            feedback.close()
+            played = voice.finish()
     on, off = results[True], results[False]
-    for name, key, q in (("tick work p99", "work", 99), ("intent -> setpoint p95", "lat", 95),
+    print(f"loop: {len(played)} prompts played by the voice side (a separate process)")
+    for name, key, q in (("tick work p99", "work", 99), ("tick work p50", "work", 50),
+                         ("intent -> setpoint p95", "lat", 95),
                          ("intent -> setpoint p50", "lat", 50)):
         a, b = pct(on[key], q), pct(off[key], q)
         print(f"loop: {name}: sound on {a:.2f} ms, off {b:.2f} ms, ratio {a / b:.2f} "
@@ -246,6 +281,8 @@ def bench_barge_in(split: str, leak_db: float, prompt: str = "refused.posture_un
 
 
 def main() -> int:
+    if sys.argv[1:2] == ["voice-side"]:
+        return run_voice_side(sys.argv[2], sys.argv[3])
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("parts", nargs="*", default=["latency", "loop", "recognition", "barge-in"])
     p.add_argument("--split", default="heldout", choices=("heldout", "tune"))
