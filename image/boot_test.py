@@ -247,12 +247,13 @@ def check_good_boot(b: Boot, r: Results) -> None:
             and "exovoice-voice.service" not in exited,
             "voice process waits for a microphone (says so, never exits)",
             "exited" if "exovoice-voice.service" in exited else "")
-    r.check(re.search(r"feedback: \d+ prompts", vj) is not None,
-            "voice process loaded and checked the shipped prompts (earcons, confirmations)",
-            next((x for x in b.journal if "feedback:" in x), "")[:200])
-    r.check(vj.count("headset output") >= 1 and "traceback" not in vj,
-            "no earpiece in the VM: the voice process says once that it runs silent",
-            next((x for x in b.journal if "headset output" in x), "")[:200])
+    # The output edge is built only once the prompts have loaded and passed their checks, so
+    # its warning (the VM has no earpiece) shows both; a prompt problem is an ERROR line.
+    prompt_errors = [x for x in b.journal if "feedback:" in x and "ERROR" in x]
+    r.check(not prompt_errors and "headset output" in vj and "traceback" not in vj,
+            "voice process loaded the shipped prompts; no earpiece in the VM: says it runs "
+            "silent", (prompt_errors or [x for x in b.journal if "headset output" in x]
+                       or [""])[0][:200])
     sched = first(b, "motion_sched")
     r.check("SCHED_FIFO" in sched, "motion process runs SCHED_FIFO", sched)
     r.check(first(b, "motion_affinity") == "3", "motion process pinned to CPU 3",

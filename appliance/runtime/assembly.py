@@ -7,6 +7,7 @@ they all exercise the same wiring.
 from __future__ import annotations
 
 import contextlib
+import importlib
 import logging
 import threading
 from dataclasses import dataclass, field
@@ -105,9 +106,15 @@ def wait_for_bus(interface: str, channel: str, retry_period_s: float,
     quiet_library_retries()  # python-can would log an ERROR on every attempt
     missing = ConditionLog(log, f"CAN interface {channel} ({interface}) not available, no "
                            f"motion possible (retrying every {retry_period_s:g} s)")
+    # python-can imports an interface's module on the first Bus(); under the boot test's
+    # emulated CPU that took longer than the 2 s watchdog that READY starts. Before READY.
+    with contextlib.suppress(ImportError):
+        importlib.import_module(f"can.interfaces.{interface}")
     if notifier is not None:
         notifier.ready(f"waiting for CAN interface {channel}")
     while not should_stop.is_set():
+        if notifier is not None:
+            notifier.watchdog()  # before each attempt too: the process is alive
         try:
             bus = open_bus(interface, channel)
             missing.cleared("interface open")
