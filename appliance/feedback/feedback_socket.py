@@ -15,12 +15,10 @@ than silence), not replayed.
 
 from __future__ import annotations
 
-import contextlib
 import json
 import logging
 import math
 import socket
-import stat
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -34,7 +32,7 @@ from appliance.runtime.intent_protocol import (
     RejectionLog,
     parse_json_object,
 )
-from appliance.runtime.intent_socket import bind_datagram_socket
+from appliance.runtime.intent_socket import bind_datagram_socket, close_bound_socket
 
 log = logging.getLogger(__name__)
 
@@ -149,7 +147,4 @@ class OutcomeReceiver:
         return msg
 
     def close(self) -> None:
-        self._sock.close()
-        with contextlib.suppress(OSError):
-            if stat.S_ISSOCK(self.path.lstat().st_mode):
-                self.path.unlink()
+        close_bound_socket(self._sock, self.path)

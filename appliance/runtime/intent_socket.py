@@ -85,6 +85,15 @@ def bind_datagram_socket(path: Path, group: str) -> socket.socket:
     return sock
 
 
+def close_bound_socket(sock: socket.socket, path: Path) -> None:
+    """Close a socket from ``bind_datagram_socket`` and remove its path (only if it is still a
+    socket: never another file that took its place)."""
+    sock.close()
+    with contextlib.suppress(OSError):
+        if stat.S_ISSOCK(path.lstat().st_mode):
+            path.unlink()
+
+
 class IntentServer:
     """The motion process's end: bound, permission-restricted, non-blocking."""
 
@@ -135,10 +144,7 @@ class IntentServer:
         return msg
 
     def close(self) -> None:
-        self._sock.close()
-        with contextlib.suppress(OSError):
-            if stat.S_ISSOCK(self.path.lstat().st_mode):
-                self.path.unlink()
+        close_bound_socket(self._sock, self.path)
 
     def __enter__(self) -> IntentServer:
         return self
