@@ -151,6 +151,8 @@ class SpeechPipeline:
 
     def reset(self) -> None:
         """Forget all state (between unrelated files): denoiser, endpointer, wake window."""
+        if getattr(self, "_ducked", False) and self.own_sound is not None:
+            self.own_sound.duck(False)  # never leave the player quieter across a reset
         # RNNoise always runs: its speech probability drives the endpointer, and
         # ``denoise.enabled`` only chooses which of its two output streams the recogniser hears.
         self.denoiser = RnnoiseDenoiser()
@@ -228,6 +230,7 @@ class SpeechPipeline:
         t0 = _cpu_clock()
         events = [self._finish_utterance(out.speech_end_frame, out.reason, t0)
                   for out in self.endpointer.flush() if out.event is EndpointEvent.END]
+        self._unduck()
         self._processing_s += _cpu_clock() - t0
         yield from events
 

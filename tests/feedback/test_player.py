@@ -114,3 +114,35 @@ def test_duck_lowers_the_prompt_by_20_db_until_released(bank) -> None:  # type: 
     assert np.allclose(ducked, np.rint(sound[3200:8000] * 0.1), atol=1)
     assert np.array_equal(again, sound[8000:12800])
     assert not player.history[0].cut
+
+
+def test_the_pipeline_never_leaves_the_player_ducked(bank) -> None:  # type: ignore[no-untyped-def]
+    """An utterance opened over a prompt ducks it; the end of the stream in mid-utterance, or
+    a reset, ends the duck (a later prompt must not play 20 dB too quiet)."""
+    from pathlib import Path
+
+    from appliance.feedback.echo_path import EchoPath
+    from appliance.speech.capture import read_wav, split_frames
+    from appliance.speech.pipeline import SpeechPipeline
+
+    demo = Path(__file__).resolve().parents[2] / "appliance" / "speech" / "data" / "demo"
+    speech = read_wav(demo / "06_stop.wav")[:int(1.3 * 16000)]  # ends inside "stop"
+    pipeline = SpeechPipeline.from_config(None)
+    player = device_player(bank)
+    calls: list[bool] = []
+    duck = player.duck
+
+    def recording_duck(on: bool) -> None:
+        calls.append(on)
+        duck(on)
+
+    player.duck = recording_duck  # type: ignore[method-assign]
+    pipeline.own_sound = player
+    player.play("refused.posture_unknown")
+    list(pipeline.process(EchoPath(player, -30.0).mix(split_frames(speech))))
+    assert calls and calls[0] is True and calls[-1] is False
+    assert player._duck_gain == 1.0
+    recording_duck(True)
+    pipeline._ducked = True
+    pipeline.reset()
+    assert player._duck_gain == 1.0 and calls[-1] is False
