@@ -68,6 +68,14 @@ def parse_feedback_table(table: Any, source: str | None = None) -> FeedbackConfi
     return cfg
 
 
+def load_feedback_table(path: str | Path | None = None) -> FeedbackConfig:
+    """``[feedback]`` alone: what the motion process needs (the socket, on/off). The phrase
+    list is the voice process's business, and a bad one must not keep the loop from starting
+    (check-config refuses it at boot before either process runs)."""
+    p = Path(path) if path is not None else SHIPPED_CONFIG_PATH
+    return parse_feedback_table(load_toml(p).get("feedback"), str(p))
+
+
 def load_feedback_config(path: str | Path | None = None
                          ) -> tuple[FeedbackConfig, PromptLanguage]:
     """``[feedback]`` of a config file (None: the shipped one) and its language's phrases."""
@@ -88,4 +96,4 @@ def check_feedback_config(path: str | Path) -> FeedbackConfig:
 
 
 __all__ = ["ConfigError", "FeedbackConfig", "check_feedback_config", "load_feedback_config",
-           "parse_feedback_table"]
+           "load_feedback_table", "parse_feedback_table"]

@@ -18,7 +18,7 @@ import can
 from appliance.can.config import CanConfig, load_can_config
 from appliance.can.h3_driver import H3Driver, H3DriverConfig, open_bus
 from appliance.condition_log import ConditionLog, quiet_library_retries
-from appliance.feedback.config import FeedbackConfig, load_feedback_config
+from appliance.feedback.config import FeedbackConfig, load_feedback_table
 from appliance.feedback.feedback_socket import OutcomeSender
 from appliance.motion.config import MotionConfig, load_motion_config
 from appliance.panel.config import GpioConfig, load_gpio_config
@@ -45,7 +45,7 @@ class AppConfig:
     @classmethod
     def load(cls, path: str | Path | None) -> AppConfig:
         return cls(load_motion_config(path), load_runtime_config(path), load_can_config(path),
-                   load_gpio_config(path), load_feedback_config(path)[0])
+                   load_gpio_config(path), load_feedback_table(path))
 
 
 @dataclass
