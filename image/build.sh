@@ -53,8 +53,8 @@ die() { printf 'image: error: %s\n' "$*" >&2; exit 1; }
 
 [ "$(id -u)" = 0 ] || die "needs root (mmdebstrap --mode=root, chroot, binfmt_misc)"
 for tool in mmdebstrap qemu-aarch64-static sfdisk mkfs.vfat mkfs.ext4 mcopy dtc fdtput \
-            fdtoverlay xz systemctl systemd-sysusers; do
-    command -v "$tool" >/dev/null || die "$tool missing: apt-get install mmdebstrap qemu-user-static fdisk dosfstools e2fsprogs mtools device-tree-compiler xz-utils systemd"
+            fdtoverlay xz systemctl systemd-sysusers arch-test; do
+    command -v "$tool" >/dev/null || die "$tool missing: apt-get install mmdebstrap arch-test qemu-user-static fdisk dosfstools e2fsprogs mtools device-tree-compiler xz-utils systemd"
 done
 [ -x "$PY" ] && [ -x "$UV" ] || die "no project venv: run 'make venv' first"
 if [ -n "$VOSK_MODEL" ]; then
