@@ -31,6 +31,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "appliance.can.cli",
     "appliance.config_check",
     "appliance.speech.cli",
+    "appliance.speech.wearer_cli",
 )
 
 

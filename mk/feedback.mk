@@ -7,6 +7,7 @@
 
 prompts: $(STAMP)
 	$(PY) -m appliance.feedback.prompt_render
+	$(PY) -m appliance.speech.enrollment_headset
 	cp config/prompts.toml appliance/feedback/data/prompts.toml
 
 feedback-test: $(STAMP)

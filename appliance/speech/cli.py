@@ -55,6 +55,11 @@ def register(subparsers: Any) -> None:
                    help="play the spoken feedback where it would have played and mix it "
                         "into the microphone signal this many dB down (e.g. -20); every file "
                         "is followed by 2.5 s of its background")
+    p.add_argument("--wearer", default=None, metavar="NAME",
+                   help="evaluate with this wearer's profile (a profile that fails its "
+                        "checks is an error here, not a fallback)")
+    p.add_argument("--no-wearer", dest="wearer", action="store_const", const="",
+                   help="the generic model, even if the config names a wearer")
     p.add_argument("--pad-s", type=float, default=None, metavar="S",
                    help="follow every file by this much of its background (the baseline "
                         "for --prompts-leak-db: same audio, no prompts)")
@@ -75,8 +80,10 @@ def _pipeline(args: argparse.Namespace, denoise: bool | None = None) -> Any:
     from appliance.speech.pipeline import SpeechPipeline
     from appliance.speech.recognizer import EngineUnavailable
 
+    wearer = getattr(args, "wearer", None)
     try:
-        return SpeechPipeline.from_config(args.config, engine=args.engine, denoise=denoise)
+        return SpeechPipeline.from_config(args.config, engine=args.engine, denoise=denoise,
+                                          wearer=wearer, strict_wearer=bool(wearer))
     except EngineUnavailable as exc:
         raise CommandError(str(exc)) from None
 
@@ -178,7 +185,8 @@ def cmd_eval_speech(args: argparse.Namespace) -> int:
                 f", prompts mixed in {args.prompts_leak_db:g} dB down "
                 f"({len(evaluator.played)} played)")
     padding = f", {pad_s:g} s of background after each file" if pad_s else ""
-    print(f"engine {pipeline.engine}, {denoise}, {len(rows)} files{feedback}{padding}")
+    who = f" (wearer {pipeline.config.wearer}'s profile)" if pipeline.config.wearer else ""
+    print(f"engine {pipeline.engine}{who}, {denoise}, {len(rows)} files{feedback}{padding}")
     print(format_table(total, per_condition))
     print()
     print(format_table(total, per_intent(trials)).replace("condition", "intent   ", 1))

@@ -54,6 +54,9 @@ class SpeechConfig:
     #: The embedding engine's command model folder; None: the one shipped in the package.
     command_model_dir: Path | None = None
     input_device: str = ""  # substring of the PortAudio device name; "" = default input
+    #: The active wearer's profile (``exovoice enroll``); "" = the generic model.
+    wearer: str = ""
+    profiles_dir: Path = Path("/var/lib/exovoice/wearers")
     #: Per-utterance gain before the recogniser: the loudest 10 ms of the utterance's start
     #: is brought to this level (dB re 1 LSB^2; 74 = a peak near -6 dBFS). 0: off.
     recognizer_level_db: float = 74.0
@@ -75,6 +78,16 @@ def _path(s: Section, name: str, default: Path | None, base: Path | None) -> Pat
         return None
     p = Path(raw).expanduser()
     return p if p.is_absolute() or base is None else base / p
+
+
+def _wearer(s: Section) -> str:
+    from appliance.speech.wearer_profile import NAME_RE
+
+    name = s.string("wearer", "").strip()
+    if name and not NAME_RE.match(name):
+        raise s.error("wearer", "a plain identifier (a letter, then up to 31 letters, digits, "
+                      "'_' or '-'), or \"\" for the generic model")
+    return name
 
 
 def parse_speech_config(table: Any, source: str | None = None) -> SpeechConfig:
@@ -167,6 +180,8 @@ def parse_speech_config(table: Any, source: str | None = None) -> SpeechConfig:
         vosk_model=vosk_model,
         command_model_dir=_path(s, "command_model_dir", None, base),
         input_device=s.string("input_device", d.input_device),
+        wearer=_wearer(s),
+        profiles_dir=_path(s, "profiles_dir", d.profiles_dir, base) or d.profiles_dir,
         recognizer_level_db=s.number("recognizer_level_db", d.recognizer_level_db,
                                      min_value=0.0, max_value=90.0),
         recognizer_max_gain_db=s.number("recognizer_max_gain_db", d.recognizer_max_gain_db,

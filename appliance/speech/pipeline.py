@@ -42,7 +42,7 @@ from appliance.speech.endpoint import Endpointer, EndpointEvent
 from appliance.speech.events import Publisher, Timings, UtteranceEvent
 from appliance.speech.grammar import CommandVocabulary
 from appliance.speech.noise_change import NoiseChangeDetector
-from appliance.speech.recognizer import Recognizer, create_recognizer
+from appliance.speech.recognizer import EngineUnavailable, Recognizer, create_recognizer
 from appliance.speech.vad import NoiseFloorGate, frame_level_db
 from appliance.speech.wake_word import WakeWordGate
 
@@ -91,6 +91,24 @@ class PipelineStats:
         return self.processing_s / self.audio_s if self.frames_in else 0.0
 
 
+def _with_wearer(cfg: SpeechConfig, name: str, strict: bool) -> SpeechConfig:
+    if not name:
+        return cfg
+    from appliance.speech.wearer_profile import ProfileError, load_profile
+
+    try:
+        profile = load_profile(cfg.profiles_dir, name)
+    except ProfileError as exc:
+        if strict:
+            raise EngineUnavailable(str(exc)) from None
+        log.warning("speech: wearer profile refused, the generic %s engine runs: %s",
+                    cfg.engine, exc)
+        return cfg.replace(wearer="")
+    log.info("speech: wearer %s's profile (%s) in use: embedding engine with its adapted "
+             "model", name, profile.path.name)
+    return cfg.replace(engine="embedding", command_model_dir=profile.model_dir, wearer=name)
+
+
 class SpeechPipeline:
     def __init__(
         self, config: SpeechConfig, recognizer: Recognizer, vocab: CommandVocabulary,
@@ -113,8 +131,14 @@ class SpeechPipeline:
     def from_config(
         cls, config_path: str | Path | None = None, *, config: SpeechConfig | None = None,
         engine: str | None = None, denoise: bool | None = None,
+        wearer: str | None = None, strict_wearer: bool = False,
     ) -> SpeechPipeline:
-        """Build from ``[speech]`` of a config file (None: the shipped one), with overrides."""
+        """Build from ``[speech]`` of a config file (None: the shipped one), with overrides.
+
+        ``wearer`` (default: ``[speech] wearer``) selects a wearer profile: its adapted model
+        runs in the embedding engine. A profile that fails validation is logged and the
+        generic configuration runs, unless ``strict_wearer`` (evaluation), where it is an
+        ``EngineUnavailable``."""
         from appliance.speech.nlu import load_dataset, load_intent_parser
         from appliance.speech.nlu.dataset import DatasetError
 
@@ -126,6 +150,7 @@ class SpeechPipeline:
                                                            "enabled": denoise}))
         from appliance.settings import ConfigError
 
+        cfg = _with_wearer(cfg, cfg.wearer if wearer is None else wearer, strict_wearer)
         try:
             dataset = load_dataset(cfg.intents_path) if cfg.intents_path else None
             parser = load_intent_parser(engine=cfg.nlu_engine, dataset_path=cfg.intents_path,

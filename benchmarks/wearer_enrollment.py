@@ -1,0 +1,177 @@
+"""Per-wearer enrollment: for every held-out voice, enroll from synthetic takes made
+separately from the test files, then score the voice's own evaluation files before and after.
+
+    python benchmarks/wearer_enrollment.py [--evalset out/speech_evalset/heldout]
+                                           [--voices flite-slt,...] [--takes-dir out/enroll_takes]
+
+Per voice: the generic engines (PocketSphinx, the shipped default; the embedding engine) and
+the profile, IER clean / fan 5 dB / all commands, false activations without the wake word and
+of "robot + non-command"; the enrollment's own numbers (takes refused, flagged, the wearer's
+time the session would take with its fixed windows, adaptation CPU time), and the voice
+process's memory with and without the profile (a fresh child process each).
+Takes: ``appliance.speech.enrollment_synth`` with seed 100 + the voice's index (the eval set
+uses seed 7, the voice's own rate and pitch and other noises).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from machine_info import describe_machine
+
+from appliance.speech.enrollment import FolderTakes, enrollment_script, run_session
+from appliance.speech.enrollment_headset import WINDOW_S, enrollment_phrases
+from appliance.speech.enrollment_synth import parse_voice, write_synthetic_takes
+from appliance.speech.evalset import HELDOUT_VOICES
+from appliance.speech.evaluation import evaluate, read_manifest
+from appliance.speech.evaluation_runner import FileEvaluator
+from appliance.speech.pipeline import SpeechPipeline
+from appliance.speech.wearer_cli import _generic_judge
+from appliance.speech.wearer_enroll import adapt_session, write_into
+from appliance.speech.wearer_profile import write_profile
+
+NEAR_MISS = "distractor_after_wake"
+NO_WAKE = "distractor_speech"
+
+
+def session_seconds(takes: int, prompts_dir: Path | None) -> float:
+    """The wearer's time with the defaults: each prompt's length, the beep and the fixed
+    recording window, plus the intro and closing prompts (no re-prompts)."""
+    import wave
+
+    from appliance.feedback.prompt_render import PACKAGED_PROMPTS_DIR
+    from appliance.speech.enrollment_headset import prompt_key
+
+    folder = prompts_dir or PACKAGED_PROMPTS_DIR / "en" / "enroll"
+    manifest = json.loads((folder / "manifest.json").read_text())["prompts"]
+
+    def dur(key: str) -> float:
+        with wave.open(str(folder / manifest[key]["file"])) as w:
+            return w.getnframes() / w.getframerate()
+
+    total = dur("intro") + dur("done")
+    for step in enrollment_script(takes):
+        key = "background" if step.kind == "background" else f"say_{prompt_key(step.text)}"
+        total += dur(key) + dur("wake") + WINDOW_S[step.kind] + 0.3
+    assert set(manifest) >= set(enrollment_phrases())
+    return total
+
+
+def score(pipeline: SpeechPipeline, rows: list) -> dict:
+    ev = FileEvaluator(pipeline)
+    total, per_cond, _ = evaluate(rows, ev.run)
+
+    def ier(conds: list[str]) -> str:
+        errs = sum(per_cond[c].intent_errors for c in conds if c in per_cond)
+        n = sum(per_cond[c].commands for c in conds if c in per_cond)
+        return f"{100 * errs / n:.1f} % ({errs}/{n})" if n else "-"
+
+    def fa(cond: str) -> str:
+        s = per_cond.get(cond)
+        return f"{s.false_activations}/{s.distractors}" if s else "-"
+
+    m = total.metrics()
+    return {"clean": ier(["clean"]), "fan5": ier(["fan_5dB"]),
+            "all": f"{100 * (m['ier'] or 0):.1f} %", "fa_no_wake": fa(NO_WAKE),
+            "fa_near_miss": fa(NEAR_MISS), "ier_all": m["ier"],
+            "fa_nonspeech": fa("distractor_nonspeech")}
+
+
+def rss_mb(wearer: str, profiles_dir: Path, wav: Path) -> float:
+    code = ("import resource,sys;from appliance.speech.pipeline import SpeechPipeline;"
+            "from appliance.speech.capture import WavFileSource;"
+            f"p=SpeechPipeline.from_config(None, engine='embedding', wearer={wearer!r});"
+            f"list(p.process(WavFileSource({str(wav)!r}).frames()));"
+            "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss/1024)")
+    cfg = f"[speech]\nprofiles_dir = \"{profiles_dir}\"\n"
+    with tempfile.NamedTemporaryFile("w", suffix=".toml", delete=False) as fh:
+        fh.write(cfg)
+    code = code.replace("from_config(None", f"from_config({fh.name!r}")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True)
+    return float(out.stdout.strip().splitlines()[-1])
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--evalset", type=Path, default=Path("out/speech_evalset/heldout"))
+    ap.add_argument("--takes-dir", type=Path, default=Path("out/enroll_takes"))
+    ap.add_argument("--voices", default="", help="comma-separated voice labels (default all)")
+    ap.add_argument("--json", type=Path, default=None, help="write the results here too")
+    args = ap.parse_args()
+    print(describe_machine())
+    manifest = args.evalset / "manifest.csv"
+    if not manifest.is_file():
+        print(f"no evaluation set at {manifest}: make speech-evalset", file=sys.stderr)
+        return 2
+    rows = read_manifest(manifest)
+    wanted = [v for v in args.voices.split(",") if v]
+    results = {}
+    judge = _generic_judge()
+    print(f"enrollment script: {len(enrollment_script(3))} steps; the wearer's time with the "
+          f"defaults: {session_seconds(3, None) / 60:.1f} min (prompts + beep + fixed windows)")
+    with tempfile.TemporaryDirectory() as tmp_name:
+        profiles = Path(tmp_name) / "wearers"
+        cfg_path = Path(tmp_name) / "exovoice.toml"
+        cfg_path.write_text(f"[speech]\nprofiles_dir = \"{profiles}\"\n")
+        for i, v in enumerate(HELDOUT_VOICES):
+            label = f"{v.engine}-{v.name}"
+            voice_rows = [r for r in rows if r.voice == v.label]
+            if (wanted and label not in wanted) or not voice_rows:
+                continue
+            takes = args.takes_dir / label
+            if not (takes / "manifest.csv").is_file():
+                write_synthetic_takes(parse_voice(f"{v.engine}:{v.name}"), takes, seed=100 + i)
+            steps = enrollment_script(3)
+            session = run_session(steps, FolderTakes(takes, steps), [], heard=judge)
+            t0 = time.process_time()
+            adapted, report, _ = adapt_session(session, f"w{i}")
+            cpu_s = time.process_time() - t0
+            write_profile(profiles, f"w{i}", lambda f, s=session, a=adapted, r=report:
+                          write_into(f, s, a, r))
+            res = {"enroll": {"refused": len(session.refused), "missing": session.missing,
+                              "flagged": report["flagged"], "adapt_cpu_s": round(cpu_s, 1),
+                              "held_back_generic": {k: report["held_back_generic"][k] for k in
+                                                    ("correct", "commands", "fired",
+                                                     "negatives")},
+                              "held_back_adapted": {k: report["held_back_adapted"][k] for k in
+                                                    ("correct", "commands", "fired",
+                                                     "negatives")}}}
+            for name, kwargs in (("pocketsphinx", {"engine": "pocketsphinx", "wearer": ""}),
+                                 ("embedding", {"engine": "embedding", "wearer": ""}),
+                                 ("profile", {"wearer": f"w{i}", "strict_wearer": True})):
+                pipe = SpeechPipeline.from_config(cfg_path, **kwargs)  # type: ignore[arg-type]
+                res[name] = score(pipe, voice_rows)
+            results[label] = res
+            print(f"\n{label} ({len(voice_rows)} files): enrollment refused "
+                  f"{len(session.refused)} attempts, flagged {report['flagged']}, adaptation "
+                  f"{cpu_s:.1f} s CPU")
+            print(f"  {'':13s} {'IER clean':>14s} {'IER fan 5 dB':>14s} {'IER all':>8s} "
+                  f"{'FA no wake':>10s} {'FA robot+other':>14s}")
+            for name in ("pocketsphinx", "embedding", "profile"):
+                r = res[name]
+                print(f"  {name:13s} {r['clean']:>14s} {r['fan5']:>14s} {r['all']:>8s} "
+                      f"{r['fa_no_wake']:>10s} {r['fa_near_miss']:>14s}")
+            sys.stdout.flush()
+        if results:
+            wav = Path(voice_rows[0].wav)
+            first = sorted(p.name for p in profiles.iterdir() if not p.name.startswith("."))[0]
+            generic_mb = rss_mb("", profiles, wav)
+            profile_mb = rss_mb(first, profiles, wav)
+            print(f"\nvoice process peak RSS (embedding engine, one file): generic "
+                  f"{generic_mb:.0f} MB, with a profile {profile_mb:.0f} MB "
+                  f"(+{profile_mb - generic_mb:.0f} MB)")
+    if args.json:
+        args.json.write_text(json.dumps(results, indent=1, sort_keys=True))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,126 @@
+"""Enrollment end to end through the command line: real synthetic takes (Flite) in a
+--from-dir folder, adaptation, the profile on disk, eval-speech --wearer, the pipeline's
+fallback to the generic model when the profile is damaged, list and delete."""
+
+from __future__ import annotations
+
+import csv
+import json
+import logging
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from appliance.cli import main
+from appliance.speech.capture import write_wav
+from appliance.speech.tts import Voice, synthesize
+
+pytestmark = pytest.mark.skipif(shutil.which("flite") is None, reason="flite not installed")
+
+WEARER_VOICE = Voice("flite", "kal16")
+
+
+@pytest.fixture(scope="module")
+def enrolled(tmp_path_factory):
+    from appliance.speech.enrollment_synth import write_synthetic_takes
+
+    root = tmp_path_factory.mktemp("wearer")
+    takes = root / "takes"
+    write_synthetic_takes(WEARER_VOICE, takes, seed=41, takes=1)
+    profiles = root / "wearers"
+    config = root / "exovoice.toml"
+    config.write_text(f'[speech]\nprofiles_dir = "{profiles}"\n')
+    rc = main(["enroll", "--wearer", "anna", "--from-dir", str(takes), "--takes", "1",
+               "--config", str(config), "--no-leds"])
+    assert rc == 0
+    return root, profiles, config
+
+
+def test_enroll_writes_a_private_checked_profile_with_a_report(enrolled, capsys):
+    from appliance.speech.wearer_profile import load_profile
+
+    _, profiles, _ = enrolled
+    profile = load_profile(profiles, "anna")
+    report = json.loads((profile.path / "report.json").read_text())
+    assert report["takes"] >= 20 and report["held_back"]
+    for key in ("held_back_generic", "held_back_adapted"):
+        assert report[key]["commands"] >= 5
+    # Adapted thresholds are never below the generic model's.
+    assert all(t["threshold"] >= t["generic"] for t in report["thresholds"].values())
+    assert (profile.path / "takes" / "takes.csv").is_file()
+    assert len(list((profile.path / "takes").glob("*.wav"))) == report["takes"] + 1
+    assert oct((profile.path / "takes" / "cmd00-maintain.wav").stat().st_mode & 0o777) == "0o600"
+
+
+def test_wearer_list_shows_the_profile_and_its_figures(enrolled, capsys):
+    _, _, config = enrolled
+    assert main(["wearer", "list", "--config", str(config)]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith("anna: ") and "held-back commands heard generic" in out
+
+
+def test_eval_speech_with_the_wearer_uses_the_profile(enrolled, tmp_path, capsys):
+    _, _, config = enrolled
+    rows = []
+    for i, (text, intent) in enumerate((("robot stop", "stop"), ("robot sit down", "sit"),
+                                        ("what time is it", "none"))):
+        # Another rate than any take: never the enrollment audio.
+        x = synthesize(Voice("flite", "kal16", speed_wpm=150), text, tmp_path)
+        write_wav(tmp_path / f"{i}.wav", np.concatenate([np.zeros(8000, np.int16), x,
+                                                         np.zeros(9600, np.int16)]))
+        rows.append((f"{i}.wav", text, intent, "clean"))
+    with (tmp_path / "manifest.csv").open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["wav", "transcript", "intent", "condition"])
+        w.writerows(rows)
+    assert main(["eval-speech", str(tmp_path / "manifest.csv"), "--wearer", "anna",
+                 "--config", str(config)]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith("engine embedding (wearer anna's profile)")
+
+
+def test_a_damaged_profile_is_refused_and_the_generic_model_runs(enrolled, tmp_path, caplog,
+                                                               capsys):
+    from appliance.speech.pipeline import SpeechPipeline
+    from appliance.speech.wearer_profile import load_profile
+
+    _, profiles, _ = enrolled
+    copy = tmp_path / "wearers"
+    shutil.copytree(profiles, copy, symlinks=True)
+    target = load_profile(copy, "anna").path
+    (target / "model" / "command_model.json").write_text("{}")
+    config = tmp_path / "exovoice.toml"
+    config.write_text(f'[speech]\nprofiles_dir = "{copy}"\nwearer = "anna"\n')
+    with caplog.at_level(logging.WARNING, logger="appliance.speech.pipeline"):
+        pipe = SpeechPipeline.from_config(config)
+    assert pipe.engine == "pocketsphinx" and pipe.config.wearer == ""
+    assert any("wearer profile refused" in r.getMessage() and "sha256" in r.getMessage()
+               for r in caplog.records)
+    write_wav(tmp_path / "quiet.wav", np.zeros(16000, np.int16))
+    manifest = tmp_path / "m.csv"
+    manifest.write_text("wav,transcript,intent\nquiet.wav,,none\n")
+    assert main(["eval-speech", str(manifest), "--wearer", "anna", "--config",
+                 str(config)]) == 2
+    assert "does not match its sha256" in capsys.readouterr().err
+
+
+def test_bad_names_and_missing_takes_are_one_line_errors(enrolled, tmp_path, capsys):
+    _, _, config = enrolled
+    assert main(["enroll", "--wearer", "../root", "--from-dir", str(tmp_path),
+                 "--config", str(config)]) == 2
+    assert "plain identifier" in capsys.readouterr().err
+    (tmp_path / "manifest.csv").write_text("wav,key\n")  # no takes at all
+    assert main(["enroll", "--wearer", "bob", "--from-dir", str(tmp_path), "--config",
+                 str(config), "--no-leds"]) == 2
+    err = capsys.readouterr().err
+    assert "no usable take of" in err and "previous profile stays" in err
+    assert not (Path(str(config)).parent / "wearers" / "bob").exists()
+
+
+def test_delete_removes_the_profile(enrolled, capsys):
+    _, profiles, config = enrolled
+    assert main(["wearer", "delete", "anna", "--config", str(config)]) == 0
+    assert not (profiles / "anna").exists()
+    assert main(["wearer", "delete", "anna", "--config", str(config)]) == 2
