@@ -22,7 +22,9 @@ speech-noise-change: $(STAMP)
 # The embedding engine's command model (docs/speech.md "The embedding engine"):
 #   make speech-tts-deps   the synthesizers the training voices need (Debian contrib/non-free)
 #   make train-speech      regenerate the synthetic training set and the model, from scratch
-.PHONY: speech-tts-deps train-speech
+#   make speech-anchor-bank  the training voices' clips that wearer adaptation fits against
+#   make wearer-bench      enroll each held-out voice from separate takes, score before/after
+.PHONY: speech-tts-deps train-speech speech-anchor-bank wearer-bench
 
 speech-tts-deps:
 	sed -i 's/^Components: main$$/Components: main contrib non-free/' \
@@ -36,3 +38,12 @@ speech-tts-deps:
 
 train-speech: $(STAMP)
 	$(PY) -m appliance.speech.training --out out/train_speech
+	$(PY) -m appliance.speech.training.anchor_bank
+
+speech-anchor-bank: $(STAMP)
+	$(PY) -m appliance.speech.training.anchor_bank
+
+wearer-bench: $(STAMP)
+	test -f out/speech_evalset/heldout/manifest.csv || \
+		$(PY) -m appliance.speech.evalset out/speech_evalset/heldout --split heldout
+	$(PY) benchmarks/wearer_enrollment.py --json out/wearer_bench.json

@@ -1,0 +1,115 @@
+"""The live enrollment's parts: the shipped prompts, the headset source (a fake sounddevice
+playing back real WAV audio: there is no audio device here), and the LEDs on gpiozero's
+MockFactory."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from appliance.feedback.prompt_render import PACKAGED_PROMPTS_DIR
+from appliance.speech.enrollment import enrollment_script, run_session
+from appliance.speech.enrollment_headset import (
+    EnrollmentPrompts,
+    HeadsetTakes,
+    HeadsetUnavailable,
+    LedProgress,
+    enrollment_phrases,
+)
+
+ENROLL_DIR = PACKAGED_PROMPTS_DIR / "en" / "enroll"
+
+
+def test_shipped_prompts_are_the_script_rendered():
+    manifest = json.loads((ENROLL_DIR / "manifest.json").read_text())
+    phrases = {k: v["phrase"] for k, v in manifest["prompts"].items() if k != "wake"}
+    assert phrases == enrollment_phrases()  # `make prompts` after changing the script
+    prompts = EnrollmentPrompts.load(ENROLL_DIR)
+    assert {"beep", "intro", "done", "background"} <= set(prompts.sounds)
+
+
+def test_an_altered_prompt_file_is_refused(tmp_path):
+    import shutil
+
+    shutil.copytree(ENROLL_DIR, tmp_path / "enroll")
+    (tmp_path / "enroll" / "intro.wav").write_bytes(b"RIFF0000")
+    with pytest.raises(HeadsetUnavailable, match="sha256"):
+        EnrollmentPrompts.load(tmp_path / "enroll")
+
+
+class FakeSoundDevice:
+    """Records what was played; ``rec`` returns the next scripted take (int16 column)."""
+
+    def __init__(self, takes: list[np.ndarray]) -> None:
+        self.takes = takes
+        self.played: list[int] = []
+
+    def play(self, data, samplerate, device=None):
+        assert samplerate == 16000 and data.dtype == np.float32
+        self.played.append(len(data))
+
+    def rec(self, frames, samplerate, channels, dtype, device=None):
+        assert channels == 1 and dtype == "int16"
+        x = self.takes.pop(0) if self.takes else np.zeros(frames, np.int16)
+        out = np.zeros((frames, 1), np.int16)
+        out[: min(frames, len(x)), 0] = x[:frames]
+        return out
+
+    def wait(self):
+        pass
+
+
+def test_headset_session_prompts_beeps_records_and_reprompts(espeak):
+    steps = enrollment_script(1)[:3]
+    speech = espeak("robot, keep moving", "en-us+m5")
+    quiet = np.zeros(16000, np.int16)
+    background = np.random.default_rng(0).normal(0, 20, 160000).astype(np.int16)
+    sd = FakeSoundDevice([background, quiet, speech, espeak("robot, stand up", "en-us+m5")])
+    source = HeadsetTakes(EnrollmentPrompts.load(ENROLL_DIR), sd, None)
+    session = run_session(steps, source, [])
+    assert [t.key for t in session.takes] == [s.key for s in steps[1:]]
+    assert session.refused == [(steps[1].key, "too quiet")]
+    prompts = source.prompts.sounds
+    # intro, background prompt, beep; the command prompt and beep; "again: too quiet",
+    # the prompt and beep again; the next prompt and beep.
+    assert sd.played[:3] == [len(prompts["intro"]), len(prompts["background"]),
+                             len(prompts["beep"])]
+    assert len(prompts["again_too_quiet"]) in sd.played
+
+
+def test_a_headset_that_fails_ends_the_take_not_the_process():
+    class Broken(FakeSoundDevice):
+        def rec(self, *a, **k):
+            raise OSError("PortAudio: device unavailable")
+
+    source = HeadsetTakes(EnrollmentPrompts.load(ENROLL_DIR), Broken([]), None)
+    session = run_session(enrollment_script(1)[:2], source, [])
+    assert session.missing == ["background", enrollment_script(1)[1].key]
+
+
+def test_led_progress_on_mock_pins():
+    from gpiozero import Device
+    from gpiozero.pins.mock import MockFactory
+
+    from appliance.panel.config import GpioConfig
+    from appliance.panel.status_leds import StatusLeds
+    from appliance.speech.enrollment import TakeCheck
+
+    old = Device.pin_factory
+    Device.pin_factory = MockFactory()
+    try:
+        cfg = GpioConfig()
+        leds = StatusLeds(cfg)
+        progress = LedProgress(leds)
+        step = enrollment_script(1)[1]
+        progress.step(2, 5, step, 1)
+        assert leds.status.walking  # recording: the walking LED blinks
+        progress.result(step, TakeCheck(False, "too quiet"))
+        assert not leds.status.walking
+        progress.done(True)
+        assert leds.leds["ready"].value == 1 and not leds.status.fault
+        leds.close()
+    finally:
+        Device.pin_factory = old
