@@ -5,9 +5,9 @@ same normalisation, same classes) on the wearer's takes *and* the anchor bank of
 training voices (``training.anchor_bank``), with a pull towards the generic weights. The
 wearer's takes carry most of the weight, so the networks learn how this person says each
 command; the bank keeps every class populated with what the wearer did not say, so the head
-does not start to fire on it. Each take is used as recorded and four more times: in the
-wearer's own background (from the enrollment's quiet recording) at 15, 8 and 3 dB SNR, and
-once with the training augmentation's noises, all at other levels.
+does not start to fire on it. Each take is used as recorded and six more times: in the
+wearer's own background (from the enrollment's quiet recording) at 15, 8 and 3 dB SNR, 12 %
+slower and faster, and once with the training augmentation's noises, at other levels.
 
 Why fine-tuning in numpy: tried first, a new linear head over the same features (softmax
 regression) heard the wearer's held-back takes worse than the generic model did (3 of 7 vs 5
@@ -51,6 +51,7 @@ SAMPLE_RATE_HZ = 16000
 #: Weight of one wearer clip against one bank clip of the same class (after balancing).
 WEARER_WEIGHT = 20.0
 BACKGROUND_SNRS_DB = (15.0, 8.0, 3.0)
+SPEED_FACTORS = (0.88, 1.12)
 FINETUNE_STEPS = 300
 THRESHOLD_VOICE_EVERY = 5  # every 5th bank voice chooses thresholds and is never fitted
 MOTION_MAX_FA = 0.002
@@ -111,6 +112,12 @@ def _mix(speech: np.ndarray, noise: np.ndarray, snr_db: float, rng: np.random.Ge
     return np.clip(np.rint(x), -32768, 32767).astype(np.int16)
 
 
+def _resample(x: np.ndarray, factor: float) -> np.ndarray:
+    n = int(len(x) / factor)
+    return np.interp(np.arange(n) * factor, np.arange(len(x)), x.astype(np.float64)
+                     ).astype(np.int16)
+
+
 def take_variants(samples: np.ndarray, background: np.ndarray | None,
                   rng: np.random.Generator) -> list[np.ndarray]:
     """The trimmed take, and the same in the wearer's background and the training noises."""
@@ -127,6 +134,10 @@ def take_variants(samples: np.ndarray, background: np.ndarray | None,
         else:
             assert background is not None
             out.append(_mix(base, background, snr, rng))
+    # Slower and faster (resampled: rate and pitch together): a wearer says a command at
+    # another pace each time, and three takes cannot show every pace (+5 of 27 clean
+    # commands heard on Flite awb, none lost on Pico en-GB).
+    out += [_resample(base, f) for f in SPEED_FACTORS]
     aug = augment.draw(rng, noisy=True)
     out.append(augment.apply(base, dataclasses.replace(aug, lead_s=0.0, tail_s=0.0,
                                                        noise=("coloured", "machine")[
@@ -162,13 +173,16 @@ def _finetune(layers: tuple[tuple[np.ndarray, np.ndarray], ...], x: np.ndarray,
     an L2 pull towards the starting weights so what the generic model knows about everything
     the wearer did not say stays. Deterministic (no sampling). ``binary``: one output logit
     (the wake word verifier), else softmax over the classes."""
-    params = [p.astype(np.float64).copy() for wb in layers for p in wb]
+    # float32 throughout: half the time of float64 on the Pi, and the fit does not need more.
+    x = x.astype(np.float32)
+    w = w.astype(np.float32)
+    params = [p.astype(np.float32).copy() for wb in layers for p in wb]
     start = [p.copy() for p in params]
     m = [np.zeros_like(p) for p in params]
     v = [np.zeros_like(p) for p in params]
     wn = (w / w.sum())[:, None]
     n_out = params[-1].shape[0]
-    target = y[:, None].astype(np.float64) if binary else np.eye(n_out)[y]
+    target = y[:, None].astype(np.float32) if binary else np.eye(n_out, dtype=np.float32)[y]
     b1, b2 = 0.9, 0.999
     for t in range(1, steps + 1):
         acts = [x]
