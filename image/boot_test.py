@@ -85,6 +85,9 @@ echo "PROBE root_mount $(findmnt -n -o OPTIONS /)"
 echo "PROBE boot_mount $(findmnt -n -o OPTIONS /boot/firmware)"
 echo "PROBE log_mount $(findmnt -n -o OPTIONS /var/log)"
 echo "PROBE rundir $(stat -c '%a %U %G' /run/exovoice 2>&1)"
+wl=$(runuser -u exovoice -- /opt/exovoice/venv/bin/exovoice wearer list \
+     --config /boot/firmware/exovoice.toml 2>&1 | head -1)
+echo "PROBE wearers $(stat -L -c '%a %U %G' /var/lib/exovoice/wearers 2>&1) $wl"
 # The default speech engine hears a shipped recording (the package's demo "robot stop"),
 # as the service user, with the card's config: the model and front end load on the Pi's
 # architecture and give the intent.
@@ -270,6 +273,10 @@ def check_good_boot(b: Boot, r: Results) -> None:
             first(b, "log_mount"))
     r.check(first(b, "rundir") == "770 exovoice exovoice",
             "/run/exovoice is 0770 exovoice:exovoice", first(b, "rundir"))
+    wearers = first(b, "wearers")
+    r.check(wearers.startswith("700 exovoice exovoice no wearer profiles in"),
+            "wearer profiles: /var/lib/exovoice/wearers is the log partition's 0700 folder of "
+            "the service user, and `exovoice wearer list` reads it", wearers[:200])
     failures = b.probe.get("boot_failure", [])
     r.check(not failures, "no unit failed at any point of the boot", "; ".join(failures)[:400])
     timers = first(b, "timers").split()

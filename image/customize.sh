@@ -97,6 +97,10 @@ fi
 mkdir -p "$ROOT/etc/exovoice"
 ln -sfn /boot/firmware/exovoice.toml "$ROOT/etc/exovoice/exovoice.toml"
 ln -sfn /boot/firmware/profiles "$ROOT/etc/exovoice/profiles"
+# Wearer speech profiles ([speech] profiles_dir) need a writable ext4 (atomic renames,
+# symlinks, 0600 files): the log partition's, made by tmpfiles at boot.
+mkdir -p "$ROOT/var/lib/exovoice"
+ln -sfn /var/log/exovoice/wearers "$ROOT/var/lib/exovoice/wearers"
 grep -q '^dtoverlay=exovoice-mcp2515' "$FW/config.txt"
 grep -q 'root=LABEL=EXOROOT' "$FW/cmdline.txt"
 
