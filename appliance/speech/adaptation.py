@@ -178,8 +178,8 @@ def _finetune(layers: tuple[tuple[np.ndarray, np.ndarray], ...], x: np.ndarray,
     w = w.astype(np.float32)
     params = [p.astype(np.float32).copy() for wb in layers for p in wb]
     start = [p.copy() for p in params]
-    m = [np.zeros_like(p) for p in params]
-    v = [np.zeros_like(p) for p in params]
+    m: list[np.ndarray] = [np.zeros_like(p) for p in params]
+    v: list[np.ndarray] = [np.zeros_like(p) for p in params]
     wn = (w / w.sum())[:, None]
     n_out = params[-1].shape[0]
     target = y[:, None].astype(np.float32) if binary else np.eye(n_out, dtype=np.float32)[y]

@@ -107,8 +107,13 @@ def cmd_enroll(args: argparse.Namespace) -> int:
     session = run_session(steps, source, sinks, heard=heard)
     if session.missing:
         print(f"no usable take for: {', '.join(session.missing)}")
+    finish = getattr(source, "finish", None)
+    if finish is not None:
+        finish()
     try:
         adapted, report, _ = adapt_session(session, name)
+        report["held_back_default"] = _score_default(args.config, session,
+                                                     set(report["held_back"]))
         profile = write_profile(profiles_dir, name,
                                 lambda folder: write_into(folder, session, adapted, report))
     except (EnrollmentError, CommandModelError, AnchorBankError, ProfileError) as exc:
@@ -116,6 +121,21 @@ def cmd_enroll(args: argparse.Namespace) -> int:
     print(summary_line(profile))
     print(f"profile written: {profile.path} (set [speech] wearer = \"{name}\" to use it)")
     return 0
+
+
+def _score_default(config: str | None, session: Any, keys: set[str]) -> dict[str, Any] | None:
+    """The configured generic engine on the held-back takes (None, logged, if it cannot
+    run: the profile is still made, the report just lacks that row)."""
+    from appliance.speech.pipeline import SpeechPipeline
+    from appliance.speech.recognizer import EngineUnavailable
+    from appliance.speech.wearer_enroll import score_default_engine
+
+    try:
+        pipeline = SpeechPipeline.from_config(config, wearer="")
+    except EngineUnavailable as exc:
+        log.warning("enroll: the default engine cannot score the held-back takes: %s", exc)
+        return None
+    return score_default_engine(pipeline, session, keys)
 
 
 def _generic_judge() -> Any:

@@ -130,6 +130,29 @@ def adapt_session(session: Session, wearer: str, *, generic: CommandModel | None
     return final, report, kept
 
 
+def score_default_engine(pipeline: Any, session: Session, keys: set[str]) -> dict[str, Any]:
+    """The held-back takes through the whole pipeline of the generic default engine (the one
+    that runs without a profile): the "before" a wearer compares the profile with."""
+    from appliance.speech.capture import ArraySource
+
+    cmd = correct = neg = fired = 0
+    for take in session.takes:
+        if take.key not in keys:
+            continue
+        pipeline.reset()
+        pad = np.zeros(8000, np.int16)
+        got = [e.intent for e in pipeline.process(
+            ArraySource(np.concatenate([pad, take.samples, pad])).frames()) if e.intent]
+        if take.label.startswith("wake:"):
+            cmd += 1
+            correct += got == [take.label.split(":", 1)[1]]
+        else:
+            neg += 1
+            fired += bool(got)
+    return {"engine": pipeline.engine, "commands": cmd, "correct": correct,
+            "negatives": neg, "fired": fired}
+
+
 def write_into(folder: Path, session: Session, adapted: Adapted, report: dict[str, Any]
                ) -> dict[str, Any]:
     """The ``build`` step of ``write_profile``: model, takes and report into ``folder``."""
@@ -151,14 +174,19 @@ def write_into(folder: Path, session: Session, adapted: Adapted, report: dict[st
         w.writerows(rows)
     (folder / REPORT_FILE).write_text(json.dumps(report, indent=1, sort_keys=True) + "\n")
     return {"report": {k: report[k] for k in ("takes", "held_back_generic",
-                                              "held_back_adapted", "cpu_s")}}
+                                              "held_back_adapted", "held_back_default",
+                                              "cpu_s") if k in report}}
 
 
 def summary_line(profile: WearerProfile) -> str:
     r = profile.report
     g, a = r.get("held_back_generic", {}), r.get("held_back_adapted", {})
+    d = r.get("held_back_default") or {}
     created = profile.meta.get("created_at")
+    default = (f"; default engine ({d.get('engine')}) heard {d.get('correct')}/"
+               f"{d.get('commands')}, fired on {d.get('fired')}" if d else "")
     return (f"{profile.name}: {r.get('takes', '?')} takes, created {created}; "
             f"held-back commands heard generic {g.get('correct', '?')}/{g.get('commands', '?')}"
             f" -> adapted {a.get('correct', '?')}/{a.get('commands', '?')}, negatives fired "
-            f"{g.get('fired', '?')} -> {a.get('fired', '?')} of {a.get('negatives', '?')}")
+            f"{g.get('fired', '?')} -> {a.get('fired', '?')} of {a.get('negatives', '?')}"
+            f"{default}")

@@ -34,6 +34,9 @@ def test_raw_min_snr_is_read():
         ({"denoise": {"raw_min_snr_db": -3}}, "speech.denoise.raw_min_snr_db"),
         ({"pocketsphinx": {"beam": 2}}, "speech.pocketsphinx.beam"),
         ({"vosk_model": "../x/y"}, "speech.vosk_model"),
+        ({"wearer": "../anna"}, "speech.wearer"),
+        ({"wearer": "anna smith"}, "speech.wearer"),
+        ({"wearer": 7}, "speech.wearer"),
     ],
 )
 def test_bad_values_name_the_key(table, key):
@@ -66,3 +69,9 @@ def test_malformed_intents_file_is_one_line_naming_the_line(tmp_path):
                        capture_output=True, text=True)
     assert r.returncode == 2 and "Traceback" not in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1 and "line" in r.stderr
+
+
+def test_wearer_and_profiles_dir_are_read():
+    cfg = parse_speech_config({"wearer": "anna", "profiles_dir": "/srv/w"})
+    assert cfg.wearer == "anna" and str(cfg.profiles_dir) == "/srv/w"
+    assert parse_speech_config(None).wearer == ""

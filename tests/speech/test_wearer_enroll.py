@@ -45,8 +45,9 @@ def test_enroll_writes_a_private_checked_profile_with_a_report(enrolled, capsys)
     profile = load_profile(profiles, "anna")
     report = json.loads((profile.path / "report.json").read_text())
     assert report["takes"] >= 20 and report["held_back"]
-    for key in ("held_back_generic", "held_back_adapted"):
+    for key in ("held_back_generic", "held_back_adapted", "held_back_default"):
         assert report[key]["commands"] >= 5
+    assert report["held_back_default"]["engine"] == "pocketsphinx"
     # Adapted thresholds are never below the generic model's.
     assert all(t["threshold"] >= t["generic"] for t in report["thresholds"].values())
     assert (profile.path / "takes" / "takes.csv").is_file()
