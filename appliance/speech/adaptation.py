@@ -52,7 +52,10 @@ SAMPLE_RATE_HZ = 16000
 WEARER_WEIGHT = 20.0
 BACKGROUND_SNRS_DB = (15.0, 8.0, 3.0)
 SPEED_FACTORS = (0.88, 1.12)
-FINETUNE_STEPS = 300
+FINETUNE_STEPS = 200
+#: Every second clip of the fitted bank voices: half the fit's time (the Pi's 2 minutes), and
+#: on two held-out voices the same or one more command heard than with all of them.
+BANK_FIT_EVERY = 2
 THRESHOLD_VOICE_EVERY = 5  # every 5th bank voice chooses thresholds and is never fitted
 MOTION_MAX_FA = 0.002
 STOP_MAX_FA = 0.01
@@ -227,7 +230,7 @@ def fit_wearer_model(generic: CommandModel, bank: AnchorBank, wearer_x: np.ndarr
     if unknown:
         raise ValueError(f"takes of unknown classes: {unknown}")
     threshold_voice = bank.voices % THRESHOLD_VOICE_EVERY == THRESHOLD_VOICE_EVERY - 1
-    fit_idx = np.flatnonzero(~threshold_voice)
+    fit_idx = np.flatnonzero(~threshold_voice)[::BANK_FIT_EVERY]
     bank_labels = [bank.labels[i] for i in fit_idx]
     x = np.concatenate([bank.features[fit_idx], wearer_x]).astype(np.float64)
     labels = [*bank_labels, *wearer_labels]
