@@ -159,8 +159,8 @@ class HeadsetTakes:
                                device=self.device)
             self.sd.wait()
         except Exception as exc:  # PortAudioError and friends: the headset went away
-            log.error("enroll: headset failed during %s: %s", step.key, exc)
-            return None
+            raise HeadsetUnavailable(f"the headset failed during take {step.key} ({exc}); "
+                                     "nothing was changed") from None
         return np.asarray(data, dtype=np.int16).reshape(-1)
 
     def finish(self) -> None:

@@ -104,7 +104,12 @@ def cmd_enroll(args: argparse.Namespace) -> int:
         if leds is not None:
             sinks.append(leds)
     heard = _generic_judge()
-    session = run_session(steps, source, sinks, heard=heard)
+    from appliance.speech.enrollment_headset import HeadsetUnavailable
+
+    try:
+        session = run_session(steps, source, sinks, heard=heard)
+    except HeadsetUnavailable as exc:
+        raise CommandError(str(exc)) from None
     if session.missing:
         print(f"no usable take for: {', '.join(session.missing)}")
     finish = getattr(source, "finish", None)

@@ -79,14 +79,23 @@ def test_headset_session_prompts_beeps_records_and_reprompts(espeak):
     assert len(prompts["again_too_quiet"]) in sd.played
 
 
-def test_a_headset_that_fails_ends_the_take_not_the_process():
+def test_a_headset_that_fails_ends_the_session_with_one_line(tmp_path, capsys):
     class Broken(FakeSoundDevice):
         def rec(self, *a, **k):
             raise OSError("PortAudio: device unavailable")
 
     source = HeadsetTakes(EnrollmentPrompts.load(ENROLL_DIR), Broken([]), None)
-    session = run_session(enrollment_script(1)[:2], source, [])
-    assert session.missing == ["background", enrollment_script(1)[1].key]
+    with pytest.raises(HeadsetUnavailable, match="during take background .*PortAudio"):
+        run_session(enrollment_script(1)[:2], source, [])
+    # Through the command line (no audio device on this machine at all): exit 2, one line.
+    from appliance.cli import main
+
+    config = tmp_path / "exovoice.toml"
+    config.write_text(f'[speech]\nprofiles_dir = "{tmp_path / "w"}"\n')
+    assert main(["enroll", "--wearer", "anna", "--config", str(config), "--no-leds"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("exovoice enroll: error:") and "Traceback" not in err
+    assert not (tmp_path / "w" / "anna").exists()
 
 
 def test_led_progress_on_mock_pins():
