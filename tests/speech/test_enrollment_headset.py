@@ -85,7 +85,7 @@ def test_a_headset_that_fails_ends_the_session_with_one_line(tmp_path, capsys):
             raise OSError("PortAudio: device unavailable")
 
     source = HeadsetTakes(EnrollmentPrompts.load(ENROLL_DIR), Broken([]), None)
-    with pytest.raises(HeadsetUnavailable, match="during take background .*PortAudio"):
+    with pytest.raises(HeadsetUnavailable, match=r"during take background .*PortAudio"):
         run_session(enrollment_script(1)[:2], source, [])
     # Through the command line (no audio device on this machine at all): exit 2, one line.
     from appliance.cli import main
