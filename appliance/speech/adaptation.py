@@ -123,7 +123,13 @@ def _resample(x: np.ndarray, factor: float) -> np.ndarray:
 
 def take_variants(samples: np.ndarray, background: np.ndarray | None,
                   rng: np.random.Generator) -> list[np.ndarray]:
-    """The trimmed take, and the same in the wearer's background and the training noises."""
+    """The trimmed take, and the same in the wearer's background and the training noises.
+
+    Also tried: each noisy copy once more through the pipeline's RNNoise (in noise the
+    recogniser hears the denoised signal). It heard one more clean command of 27 on Flite
+    awb and one more of 7 at fan 5 dB on Pico en-GB, but fired on two more "robot + other"
+    near misses of 10 there, and tripled the adaptation's CPU time (RNNoise frame by
+    frame in Python: 17 -> 55-64 s here, past the Pi's two minutes), so it is not in."""
     base = trim_take(samples)
     out = [base]
     quiet = background is None or len(background) < SAMPLE_RATE_HZ // 2 \
