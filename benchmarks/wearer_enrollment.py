@@ -85,11 +85,14 @@ def score(pipeline: SpeechPipeline, rows: list) -> dict:
 
 
 def rss_mb(wearer: str, profiles_dir: Path, wav: Path) -> float:
-    code = ("import resource,sys;from appliance.speech.pipeline import SpeechPipeline;"
+    # VmHWM, not ru_maxrss: ru_maxrss survives exec, so a child of this (large) process
+    # reported this process's peak (183-203 MB) instead of its own.
+    code = ("import sys;from appliance.speech.pipeline import SpeechPipeline;"
             "from appliance.speech.capture import WavFileSource;"
             f"p=SpeechPipeline.from_config(None, engine='embedding', wearer={wearer!r});"
             f"list(p.process(WavFileSource({str(wav)!r}).frames()));"
-            "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss/1024)")
+            "print([int(x.split()[1]) / 1024 for x in open('/proc/self/status') "
+            "if x.startswith('VmHWM')][0])")
     cfg = f"[speech]\nprofiles_dir = \"{profiles_dir}\"\n"
     with tempfile.NamedTemporaryFile("w", suffix=".toml", delete=False) as fh:
         fh.write(cfg)
