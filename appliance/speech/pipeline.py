@@ -93,7 +93,7 @@ class PipelineStats:
 
 def _with_wearer(cfg: SpeechConfig, name: str, strict: bool) -> SpeechConfig:
     if not name:
-        return cfg
+        return cfg.replace(wearer="")
     from appliance.speech.wearer_profile import ProfileError, load_profile
 
     try:
@@ -135,10 +135,10 @@ class SpeechPipeline:
     ) -> SpeechPipeline:
         """Build from ``[speech]`` of a config file (None: the shipped one), with overrides.
 
-        ``wearer`` (default: ``[speech] wearer``) selects a wearer profile: its adapted model
-        runs in the embedding engine. A profile that fails validation is logged and the
-        generic configuration runs, unless ``strict_wearer`` (evaluation), where it is an
-        ``EngineUnavailable``."""
+        ``wearer`` (default: ``[speech] wearer``, unless ``engine`` is given) selects a wearer
+        profile: its adapted model runs in the embedding engine. A profile that fails
+        validation is logged and the generic configuration runs, unless ``strict_wearer``
+        (evaluation), where it is an ``EngineUnavailable``."""
         from appliance.speech.nlu import load_dataset, load_intent_parser
         from appliance.speech.nlu.dataset import DatasetError
 
@@ -150,7 +150,11 @@ class SpeechPipeline:
                                                            "enabled": denoise}))
         from appliance.settings import ConfigError
 
-        cfg = _with_wearer(cfg, cfg.wearer if wearer is None else wearer, strict_wearer)
+        # An engine named on the command line means that engine: a configured wearer applies
+        # only when neither the engine nor the wearer is given.
+        if wearer is None:
+            wearer = "" if engine is not None else cfg.wearer
+        cfg = _with_wearer(cfg, wearer, strict_wearer)
         try:
             dataset = load_dataset(cfg.intents_path) if cfg.intents_path else None
             parser = load_intent_parser(engine=cfg.nlu_engine, dataset_path=cfg.intents_path,

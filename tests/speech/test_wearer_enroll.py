@@ -82,6 +82,20 @@ def test_eval_speech_with_the_wearer_uses_the_profile(enrolled, tmp_path, capsys
     assert out.startswith("engine embedding (wearer anna's profile)")
 
 
+def test_the_configured_wearer_runs_unless_an_engine_is_named(enrolled, tmp_path):
+    from appliance.speech.pipeline import SpeechPipeline
+
+    _, profiles, _ = enrolled
+    config = tmp_path / "exovoice.toml"
+    config.write_text(f'[speech]\nprofiles_dir = "{profiles}"\nwearer = "anna"\n')
+    pipe = SpeechPipeline.from_config(config)
+    assert pipe.engine == "embedding" and pipe.config.wearer == "anna"
+    assert pipe.config.command_model_dir is not None
+    assert pipe.config.command_model_dir.parent.parent == profiles.resolve()
+    other = SpeechPipeline.from_config(config, engine="pocketsphinx")
+    assert other.engine == "pocketsphinx" and other.config.wearer == ""
+
+
 def test_a_damaged_profile_is_refused_and_the_generic_model_runs(enrolled, tmp_path, caplog,
                                                                capsys):
     from appliance.speech.pipeline import SpeechPipeline
