@@ -149,7 +149,9 @@ def main() -> int:
                                                      "negatives")}}}
             for name, kwargs in (("pocketsphinx", {"engine": "pocketsphinx", "wearer": ""}),
                                  ("embedding", {"engine": "embedding", "wearer": ""}),
-                                 ("profile", {"wearer": f"w{i}", "strict_wearer": True})):
+                                 ("profile", {"wearer": f"w{i}", "strict_wearer": True}),
+                                 ("fusion+profile", {"engine": "fusion", "wearer": f"w{i}",
+                                                     "strict_wearer": True})):
                 pipe = SpeechPipeline.from_config(cfg_path, **kwargs)  # type: ignore[arg-type]
                 res[name] = score(pipe, voice_rows)
             results[label] = res
@@ -158,9 +160,9 @@ def main() -> int:
                   f"{cpu_s:.1f} s CPU")
             print(f"  {'':13s} {'IER clean':>14s} {'IER fan 5 dB':>14s} {'IER all':>8s} "
                   f"{'FA no wake':>10s} {'FA robot+other':>14s}")
-            for name in ("pocketsphinx", "embedding", "profile"):
+            for name in ("pocketsphinx", "embedding", "profile", "fusion+profile"):
                 r = res[name]
-                print(f"  {name:13s} {r['clean']:>14s} {r['fan5']:>14s} {r['all']:>8s} "
+                print(f"  {name:14s} {r['clean']:>14s} {r['fan5']:>14s} {r['all']:>8s} "
                       f"{r['fa_no_wake']:>10s} {r['fa_near_miss']:>14s}")
             sys.stdout.flush()
         if results:

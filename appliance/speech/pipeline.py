@@ -106,7 +106,10 @@ def _with_wearer(cfg: SpeechConfig, name: str, strict: bool) -> SpeechConfig:
         return cfg.replace(wearer="")
     log.info("speech: wearer %s's profile (%s) in use: embedding engine with its adapted "
              "model", name, profile.path.name)
-    return cfg.replace(engine="embedding", command_model_dir=profile.model_dir, wearer=name)
+    # The profile's model runs in the embedding engine, or as the fusion engine's second
+    # opinion when that is the configured engine.
+    engine = "fusion" if cfg.engine == "fusion" else "embedding"
+    return cfg.replace(engine=engine, command_model_dir=profile.model_dir, wearer=name)
 
 
 class SpeechPipeline:

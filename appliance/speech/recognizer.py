@@ -15,7 +15,7 @@ import numpy as np
 
 from appliance.speech.grammar import CommandVocabulary
 
-ENGINES: tuple[str, ...] = ("embedding", "pocketsphinx", "vosk")
+ENGINES: tuple[str, ...] = ("embedding", "pocketsphinx", "vosk", "fusion")
 
 
 @dataclass(frozen=True)
@@ -79,6 +79,10 @@ def create_recognizer(
         from appliance.speech.engine_embedding import EmbeddingRecognizer
 
         return EmbeddingRecognizer(vocab, command_model_dir)
+    if engine == "fusion":
+        from appliance.speech.engine_fusion import FusionRecognizer
+
+        return FusionRecognizer(vocab, pocketsphinx or PocketsphinxSettings(), command_model_dir)
     if engine == "vosk":
         from appliance.speech.engine_vosk import VoskRecognizer, resolve_vosk_model
 
