@@ -198,22 +198,21 @@ class LedProgress:
 
 def open_led_progress(config_path: str | None) -> LedProgress | None:
     """The LEDs, or None (logged once) when there are none or the motion service has them."""
+    from gpiozero.exc import GPIOZeroError
+
     from appliance.panel.config import load_gpio_config
     from appliance.panel.pin_factory import PanelUnavailable, ensure_pin_factory
     from appliance.panel.status_leds import StatusLeds
 
+    cfg = load_gpio_config(config_path)
+    if not cfg.enabled:
+        return None
     try:
-        cfg = load_gpio_config(config_path)
-        if not cfg.enabled:
-            return None
         ensure_pin_factory()
         return LedProgress(StatusLeds(cfg))
-    except (PanelUnavailable, OSError, RuntimeError) as exc:
+    except (PanelUnavailable, GPIOZeroError, OSError) as exc:  # no GPIO, or pins owned
         log.warning("enroll: LEDs unavailable (%s): progress on the terminal only",
                     str(exc).split(" [")[0])
-        return None
-    except Exception as exc:  # gpiozero's GPIOPinInUse / GPIOZeroError: pins owned elsewhere
-        log.warning("enroll: LEDs unavailable (%s): progress on the terminal only", exc)
         return None
 
 

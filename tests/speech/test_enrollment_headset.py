@@ -122,3 +122,26 @@ def test_led_progress_on_mock_pins():
         leds.close()
     finally:
         Device.pin_factory = old
+
+
+def test_leds_are_used_when_free_and_skipped_with_one_warning_when_not(caplog):
+    import logging
+
+    from gpiozero import Device
+    from gpiozero.pins.mock import MockFactory
+
+    from appliance.speech.enrollment_headset import open_led_progress
+
+    old = Device.pin_factory
+    try:
+        Device.pin_factory = MockFactory()
+        progress = open_led_progress(None)
+        assert isinstance(progress, LedProgress)
+        # The motion service holds the pins: claiming them again fails, with one warning.
+        with caplog.at_level(logging.WARNING, logger="appliance.speech.enrollment_headset"):
+            assert open_led_progress(None) is None
+        assert [r.getMessage() for r in caplog.records][-1].startswith(
+            "enroll: LEDs unavailable")
+        progress.leds.close()
+    finally:
+        Device.pin_factory = old
