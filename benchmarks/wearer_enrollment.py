@@ -33,7 +33,7 @@ from appliance.speech.evalset import HELDOUT_VOICES
 from appliance.speech.evaluation import evaluate, read_manifest
 from appliance.speech.evaluation_runner import FileEvaluator
 from appliance.speech.pipeline import SpeechPipeline
-from appliance.speech.wearer_cli import _generic_judge
+from appliance.speech.wearer_cli import generic_judge
 from appliance.speech.wearer_enroll import adapt_session, write_into
 from appliance.speech.wearer_profile import write_profile
 
@@ -117,7 +117,7 @@ def main() -> int:
     rows = read_manifest(manifest)
     wanted = [v for v in args.voices.split(",") if v]
     results = {}
-    judge = _generic_judge()
+    judge = generic_judge()
     print(f"enrollment script: {len(enrollment_script(3))} steps; the wearer's time with the "
           f"defaults: {session_seconds(3, None) / 60:.1f} min (prompts + beep + fixed windows)")
     with tempfile.TemporaryDirectory() as tmp_name:

@@ -66,7 +66,7 @@ class EmbeddingRecognizer:
         except (CommandModelError, FrontEndUnavailable) as exc:
             raise EngineUnavailable(str(exc)) from None
         wake = vocab.wake_word.split()
-        self._wake = tuple(wake)
+        self.wake_words = tuple(wake)
         phrases = set(vocab.phrases)
         for intent, phrase in self.model.canonical.items():
             words = " ".join(normalize_words(phrase))
@@ -125,14 +125,14 @@ class EmbeddingRecognizer:
                          "verifier only p=%.2f (< %.2f): no wake word", label, prob, p_wake,
                          m.wake_threshold)
                 return Decision(label, prob, command)
-            return Decision(label, prob, (*self._wake, *command))
+            return Decision(label, prob, (*self.wake_words, *command))
         if label.startswith("bare:"):
             intent = label.split(":", 1)[1]
             return Decision(label, prob, tuple(normalize_words(m.canonical[intent])))
         if label == WAKE_ONLY:
-            return Decision(label, prob, self._wake)
+            return Decision(label, prob, self.wake_words)
         if label == WAKE_OTHER:
-            return Decision(label, prob, (*self._wake, OTHER_TOKEN))
+            return Decision(label, prob, (*self.wake_words, OTHER_TOKEN))
         return Decision(label, prob, ())
 
     def partial(self) -> list[str]:

@@ -64,7 +64,7 @@ class FusionRecognizer:
         decision = self.model.decide()
         self.model.reset()
         self.last = decision
-        wake = self.model._wake
+        wake = self.model.wake_words
         if decision.label.startswith("wake:") and decision.words[: len(wake)] == wake:
             return Transcript(tuple(Word(w, decision.probability) for w in decision.words))
         if decision.label in (NONE, WAKE_OTHER) and decision.probability >= VETO_P \

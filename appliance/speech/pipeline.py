@@ -104,11 +104,11 @@ def _with_wearer(cfg: SpeechConfig, name: str, strict: bool) -> SpeechConfig:
         log.warning("speech: wearer profile refused, the generic %s engine runs: %s",
                     cfg.engine, exc)
         return cfg.replace(wearer="")
-    log.info("speech: wearer %s's profile (%s) in use: embedding engine with its adapted "
-             "model", name, profile.path.name)
     # The profile's model runs in the embedding engine, or as the fusion engine's second
     # opinion when that is the configured engine.
     engine = "fusion" if cfg.engine == "fusion" else "embedding"
+    log.info("speech: wearer %s's profile (%s) in use: %s engine with its adapted model",
+             name, profile.path.name, engine)
     return cfg.replace(engine=engine, command_model_dir=profile.model_dir, wearer=name)
 
 

@@ -103,7 +103,7 @@ def cmd_enroll(args: argparse.Namespace) -> int:
         leds = open_led_progress(args.config)
         if leds is not None:
             sinks.append(leds)
-    heard = _generic_judge()
+    heard = generic_judge()
     from appliance.speech.enrollment_headset import HeadsetUnavailable
 
     try:
@@ -143,7 +143,7 @@ def _score_default(config: str | None, session: Any, keys: set[str]) -> dict[str
     return score_default_engine(pipeline, session, keys)
 
 
-def _generic_judge() -> Any:
+def generic_judge() -> Any:
     """(class, probability) of a take by the generic embedding model: the take check's
     "heard as another command". None (no such check) when the model cannot load."""
     from appliance.speech.adaptation import trim_take

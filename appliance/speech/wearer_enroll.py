@@ -56,10 +56,8 @@ def featurize(session: Session, models: FrontEndModels, seed: int
     background = session.background if session.background.size else None
     out = [TakeFeatures(t, take_features(models, take_variants(t.samples, background, rng)))
            for t in session.takes]
-    bg = take_features(models, background_clips(session.background, rng)) \
-        if background is not None else np.zeros((0, out[0].features.shape[1]
-                                                 if out else 577), np.float32)
-    return out, bg
+    # No background (or under 1 s of it): background_clips gives none, take_features (0, dim).
+    return out, take_features(models, background_clips(session.background, rng))
 
 
 def _stack(items: Sequence[TakeFeatures], bg: np.ndarray) -> tuple[np.ndarray, list[str]]:
