@@ -179,7 +179,8 @@ def cmd_eval_speech(args: argparse.Namespace) -> int:
 
     total, per_condition, trials = evaluate(rows, run)
     dn = pipeline.config.denoise
-    denoise = ("raw audio" if not dn.enabled else "denoised" if dn.raw_min_snr_db <= 0
+    denoise = ("raw audio" if not dn.enabled else "raw audio (the engine's choice)"
+               if pipeline.hears_raw_audio else "denoised" if dn.raw_min_snr_db <= 0
                else f"denoised, raw above {dn.raw_min_snr_db:g} dB over the background")
     feedback = ("" if bank is None else
                 f", prompts mixed in {args.prompts_leak_db:g} dB down "

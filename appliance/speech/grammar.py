@@ -39,6 +39,9 @@ class CommandVocabulary:
     phrases: tuple[str, ...]  # normalized command phrases, longest first
     fillers: tuple[str, ...] = FILLER_WORDS
     garbage: tuple[str, ...] = GARBAGE_WORDS
+    # The first phrase of each intent, in the file's order (the paper's list): what a
+    # free-text recogniser is prompted with (engine_whisper).
+    prompt_phrases: tuple[str, ...] = ()
 
     @classmethod
     def from_intents(
@@ -52,7 +55,9 @@ class CommandVocabulary:
         if not wake:
             raise ValueError("wake word is empty")
         phrases: set[str] = set()
+        firsts: list[str] = []
         for examples in intents.values():
+            first = True
             for example in examples:
                 words = [w for w in normalize_words(example) if w not in fillers]
                 # The wake word is the gate, not part of a command.
@@ -60,12 +65,15 @@ class CommandVocabulary:
                     words = words[len(wake.split()) :]
                 if words and (max_words <= 0 or len(words) <= max_words):
                     phrases.add(" ".join(words))
+                if first and words and " ".join(words) not in firsts:
+                    firsts.append(" ".join(words))
+                first = False
         if not phrases:
             raise ValueError("the intents file has no command phrases")
         command_words = {w for p in phrases for w in p.split()} | set(wake.split())
         garbage_clean = tuple(w for w in garbage if w not in command_words and w not in fillers)
         ordered = tuple(sorted(phrases, key=lambda p: (-len(p.split()), p)))
-        return cls(wake, ordered, fillers, garbage_clean)
+        return cls(wake, ordered, fillers, garbage_clean, tuple(firsts))
 
     @property
     def words(self) -> set[str]:

@@ -168,8 +168,10 @@ class SpeechPipeline:
             from appliance.speech.nlu import default_dataset_path
 
             dataset = load_dataset(default_dataset_path())
+        # A free-text engine knows every phrase; the word limit is for grammar decoders.
+        max_words = 0 if cfg.engine == "whisper" else cfg.grammar_max_words
         vocab = CommandVocabulary.from_intents(dataset.intents, cfg.wake_word,
-                                             max_words=cfg.grammar_max_words)
+                                             max_words=max_words)
         recognizer = create_recognizer(
             cfg.engine, vocab, models_dir=cfg.models_dir, vosk_model=cfg.vosk_model,
             pocketsphinx=cfg.pocketsphinx, command_model_dir=cfg.command_model_dir,
@@ -180,6 +182,12 @@ class SpeechPipeline:
     @property
     def engine(self) -> str:
         return self.recognizer.engine
+
+    @property
+    def hears_raw_audio(self) -> bool:
+        """The engine asked for the microphone signal (engine_whisper: RNNoise's artefacts
+        cost it more than the noise does); RNNoise still drives the VAD and endpointer."""
+        return bool(getattr(self.recognizer, "prefers_raw_audio", False))
 
     def reset(self) -> None:
         """Forget all state (between unrelated files): denoiser, endpointer, wake window."""
@@ -436,7 +444,7 @@ class SpeechPipeline:
         milliseconds of decoding to catch up, mid-utterance, not after its end).
         """
         dn = self.config.denoise
-        if not dn.enabled:
+        if not dn.enabled or self.hears_raw_audio:
             return RAW
         if self.own_sound is not None and self._sounding_until_frame >= self._utt_start_frame:
             # The background is the appliance's own voice: RNNoise keeps speech, so it does

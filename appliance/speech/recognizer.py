@@ -15,7 +15,7 @@ import numpy as np
 
 from appliance.speech.grammar import CommandVocabulary
 
-ENGINES: tuple[str, ...] = ("embedding", "pocketsphinx", "vosk", "fusion")
+ENGINES: tuple[str, ...] = ("embedding", "pocketsphinx", "vosk", "fusion", "whisper")
 
 
 @dataclass(frozen=True)
@@ -83,6 +83,10 @@ def create_recognizer(
         from appliance.speech.engine_fusion import FusionRecognizer
 
         return FusionRecognizer(vocab, pocketsphinx or PocketsphinxSettings(), command_model_dir)
+    if engine == "whisper":
+        from appliance.speech.engine_whisper import WhisperRecognizer
+
+        return WhisperRecognizer(vocab)
     if engine == "vosk":
         from appliance.speech.engine_vosk import VoskRecognizer, resolve_vosk_model
 

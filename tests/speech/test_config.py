@@ -22,7 +22,7 @@ def test_raw_min_snr_is_read():
 @pytest.mark.parametrize(
     ("table", "key"),
     [
-        ({"engine": "whisper"}, "speech.engine"),
+        ({"engine": "kaldi"}, "speech.engine"),
         ({"wake_word": "robot!"}, "speech.wake_word"),
         ({"wake_word": 3}, "speech.wake_word"),
         ({"min_word_confidence": 1.5}, "speech.min_word_confidence"),

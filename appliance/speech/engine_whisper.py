@@ -1,0 +1,173 @@
+"""The ``whisper`` engine: Whisper tiny.en (pretrained on real speech), free text biased
+towards the commands, read back through the command vocabulary.
+
+Why free text and not a grammar: a grammar decoder maps any sound after "robot" to the
+nearest command ("robot, what time is it" -> walk). Whisper writes what it heard, so every
+word that is not a command word becomes the gate's garbage word ``<other>`` and the gate
+refuses "robot, what time is it" as ``unexpected_words``; the NLU only ever sees texts made of
+command words. The prompt (the intents' first phrases, "Robot, stand up. Robot, sit down.
+...", as Whisper's previous text) is what makes it hear "robot" and the command words in
+voices it would otherwise write as "Row that..." (docs/speech.md).
+
+It is not streaming: Whisper needs the whole utterance. To keep the endpointer's short
+hangover (which needs a partial hypothesis), the engine decodes once as soon as the last
+``PAUSE_S`` of the utterance is ``PAUSE_DROP_DB`` below its loudest frame, caches the result
+as the partial, and ``finish`` reuses it when no loud frame came after it (at most
+``MAX_SPECULATIVE`` such decodings per utterance, then only ``finish`` decodes). Confidence of every
+word is exp(mean token log probability), so the gate's ``min_word_confidence`` refuses an
+unsure decoding.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import math
+from pathlib import Path
+
+import numpy as np
+
+from appliance.speech.grammar import CommandVocabulary, normalize_words
+from appliance.speech.recognizer import EngineUnavailable, Transcript, Word
+from appliance.speech.whisper_model import WhisperModel, WhisperResult, WhisperUnavailable
+
+log = logging.getLogger(__name__)
+OTHER_TOKEN = "<other>"
+FRAME_SAMPLES = 160
+PAUSE_S = 0.1
+PAUSE_DROP_DB = 15.0  # a pause: this far below the loudest frame...
+PAUSE_OVER_FLOOR_DB = 6.0  # ...or this close to the quietest 100 ms (speech in noise)
+MAX_SPECULATIVE = 2  # decodings at pauses per utterance: babble has a "pause" every syllable
+MAX_UTTERANCE_S = 8.0  # the endpointer caps utterances well below; a bound on memory
+# Whisper's own "no speech" rule: both a likely silence and an unsure text.
+NO_SPEECH_PROB = 0.6
+NO_SPEECH_LOGPROB = -1.0
+# Below: too unsure to act on. Chosen on the tune voices (docs/speech.md): at -0.9 none of
+# their non-commands fired (before: 3 of 26, Whisper copying "Robot, stop moving." from the
+# prompt at -1.0..-1.2) and no clean command was lost.
+MIN_AVG_LOGPROB = -0.9
+PROMPT_STYLE = "wake_each"  # "Robot, stand up. Robot, sit down." ("list": 29 % clean IER, not 8 %)
+
+
+def collapse_wake_segments(words: list[str], wake: tuple[str, ...]) -> list[str]:
+    """"robot robot walk robot walk robot" -> "robot walk": Whisper's short-window habit of
+    repeating the prompt's pattern, where every copy is the same command (the last one often
+    cut); copies that differ are kept, and the gate takes the last wake word."""
+    n = len(wake)
+    starts = [i for i in range(len(words) - n + 1) if tuple(words[i : i + n]) == wake]
+    if len(starts) < 2:
+        return words
+    segments = [words[a:b] for a, b in zip(starts, [*starts[1:], len(words)], strict=True)]
+    longest = max(segments, key=len)
+    if all(seg == longest[: len(seg)] for seg in segments):
+        return [*words[: starts[0]], *longest]
+    return words
+
+
+class WhisperRecognizer:
+    engine = "whisper"
+    # Whisper was trained on noisy real speech; RNNoise's output cost it 70 points of IER in
+    # babble on the tune voices (docs/speech.md). RNNoise still drives the VAD and endpointer.
+    prefers_raw_audio = True
+
+    def __init__(self, vocab: CommandVocabulary, model_dir: Path | None = None,
+                 *, model: WhisperModel | None = None) -> None:
+        try:
+            self.model = model if model is not None else WhisperModel(model_dir)
+        except WhisperUnavailable as exc:
+            raise EngineUnavailable(str(exc)) from None
+        self.vocab = dataclasses.replace(vocab, garbage=(*vocab.garbage, OTHER_TOKEN))
+        self._known = ({w for p in vocab.phrases for w in p.split()}
+                       | set(vocab.wake_word.split()) | set(vocab.fillers))
+        self.wake_words = tuple(vocab.wake_word.split())
+        phrases = vocab.prompt_phrases or vocab.phrases[-7:]
+        wake = vocab.wake_word.capitalize()
+        if PROMPT_STYLE == "wake_each":
+            self.prompt = tuple(f"{wake}, {p}." for p in phrases)
+        else:
+            self.prompt = (f"{wake}.", *(f"{p.capitalize()}." for p in phrases))
+        self._prefix = self.model.prompt_tokens(self.prompt)
+        self._max_frames = int(MAX_UTTERANCE_S * 100)
+        self.last_result: WhisperResult | None = None  # not "last": that is a class score
+        self.reset()
+
+    def reset(self) -> None:
+        self._frames: list[np.ndarray] = []
+        self._levels_db: list[float] = []
+        self._peak_db = -math.inf
+        self._floor_db = math.inf  # quietest 100 ms so far
+        self._cached: tuple[int, WhisperResult] | None = None  # (frames decoded, result)
+        self._speculative = 0
+
+    def start(self) -> None:
+        self.reset()
+
+    def feed(self, frame: np.ndarray) -> None:
+        if len(self._frames) >= self._max_frames:
+            return
+        x = np.asarray(frame, dtype=np.float32).reshape(-1) / 32768.0
+        level = 10.0 * math.log10(float(np.mean(x * x)) + 1e-12)
+        self._frames.append(x)
+        self._levels_db.append(level)
+        if level > self._peak_db:
+            self._peak_db = level
+        n = int(PAUSE_S * 100)
+        if len(self._levels_db) >= n:
+            self._floor_db = min(self._floor_db, float(np.mean(self._levels_db[-n:])))
+        if self._cached is not None and level > self._quiet_below_db():
+            self._cached = None  # speech again after the pause: the decoding is stale
+
+    def _quiet_below_db(self) -> float:
+        return max(self._peak_db - PAUSE_DROP_DB, self._floor_db + PAUSE_OVER_FLOOR_DB)
+
+    def _in_pause(self) -> bool:
+        n = int(PAUSE_S * 100)
+        tail = self._levels_db[-n:]
+        return len(tail) == n and max(tail) <= self._quiet_below_db()
+
+    def _decode(self) -> WhisperResult:
+        if self._cached is not None:
+            return self._cached[1]
+        audio = np.concatenate(self._frames) if self._frames else np.zeros(0, np.float32)
+        if audio.size < 4 * FRAME_SAMPLES:
+            result = WhisperResult("", "", 0.0, 1.0)
+        else:
+            result = self.model.transcribe(audio, self._prefix)
+        self._cached = (len(self._frames), result)
+        return result
+
+    def _words(self, result: WhisperResult) -> tuple[Word, ...]:
+        if not result.text:
+            if result.raw_text:
+                log.info("speech: whisper wrote %r: a repetition, taken for a hallucination",
+                         result.raw_text)
+            return ()
+        if result.no_speech_prob > NO_SPEECH_PROB and result.avg_logprob < NO_SPEECH_LOGPROB:
+            log.info("speech: whisper wrote %r but p(no speech)=%.2f: nothing",
+                     result.text, result.no_speech_prob)
+            return ()
+        if result.avg_logprob < MIN_AVG_LOGPROB:
+            log.info("speech: whisper wrote %r, mean log p %.2f < %.2f: too unsure, refused",
+                     result.text, result.avg_logprob, MIN_AVG_LOGPROB)
+            return ()
+        confidence = math.exp(min(result.avg_logprob, 0.0))
+        words = [w if w in self._known else OTHER_TOKEN
+                 for w in collapse_wake_segments(normalize_words(result.text), self.wake_words)]
+        return tuple(Word(w, confidence) for w in words)
+
+    def partial(self) -> list[str]:
+        if self._cached is None:
+            if self._speculative >= MAX_SPECULATIVE or not self._in_pause():
+                return []
+            self._speculative += 1
+        return [w.text for w in self._words(self._decode())]
+
+    def finish(self, trailing_pause_s: float = 0.0) -> Transcript:
+        result = self._decode()
+        self.last_result = result
+        words = self._words(result)
+        if words and OTHER_TOKEN in (w.text for w in words):
+            log.info("speech: whisper wrote %r (mean log p %.2f): words that are no command",
+                     result.text, result.avg_logprob)
+        self.reset()
+        return Transcript(words)
