@@ -112,7 +112,7 @@ def main() -> int:
     ap.add_argument("--out", type=Path, default=ROOT / "out" / "speech_evalset")
     ap.add_argument("--small", action="store_true", help="a third of the commands")
     ap.add_argument("--split", choices=("tune", "heldout", "both"), default="both")
-    ap.add_argument("--engines", default="embedding,pocketsphinx,vosk")
+    ap.add_argument("--engines", default="whisper,embedding,pocketsphinx,vosk")
     ap.add_argument("--modes", default="",
                     help="denoise modes to run (switch,on,off; default: all that apply)")
     ap.add_argument("--tables", action="store_true", help="print per-condition tables")
@@ -138,6 +138,8 @@ def main() -> int:
         modes = {"on": (True, 0.0), "off": (False, 0.0)}
         if base.config.denoise.raw_min_snr_db > 0:
             modes = {"switch": (True, base.config.denoise.raw_min_snr_db), **modes}
+        if base.hears_raw_audio:  # the engine hears the microphone signal in every mode
+            modes = {"raw": (True, 0.0)}
         if args.modes:
             modes = {k: v for k, v in modes.items() if k in args.modes.split(",")}
         for mode, (enabled, raw_min_snr_db) in modes.items():

@@ -23,6 +23,7 @@ from __future__ import annotations
 import dataclasses
 import logging
 import math
+import time
 from pathlib import Path
 
 import numpy as np
@@ -46,7 +47,7 @@ NO_SPEECH_LOGPROB = -1.0
 # their non-commands fired (before: 3 of 26, Whisper copying "Robot, stop moving." from the
 # prompt at -1.0..-1.2) and no clean command was lost.
 MIN_AVG_LOGPROB = -0.9
-PROMPT_STYLE = "wake_each"  # "Robot, stand up. Robot, sit down." ("list": 29 % clean IER, not 8 %)
+PROMPT_STYLE = "wake_alone"  # "Robot. Robot, stand up. ... Robot." (see _prompt)
 
 
 def collapse_wake_segments(words: list[str], wake: tuple[str, ...]) -> list[str]:
@@ -84,11 +85,20 @@ class WhisperRecognizer:
         wake = vocab.wake_word.capitalize()
         if PROMPT_STYLE == "wake_each":
             self.prompt = tuple(f"{wake}, {p}." for p in phrases)
+        elif PROMPT_STYLE == "wake_alone":
+            self.prompt = (f"{wake}.", *(f"{wake}, {p}." for p in phrases), f"{wake}.")
         else:
             self.prompt = (f"{wake}.", *(f"{p.capitalize()}." for p in phrases))
         self._prefix = self.model.prompt_tokens(self.prompt)
+        # Room for the longest command with "okay robot, ... please" and its full stop: a
+        # longer text is no command, and every decoding step costs time.
+        longest = max(self.model.token_count(f" Okay {wake}, {p} please.") for p in vocab.phrases)
+        self._max_tokens = longest + 1
         self._max_frames = int(MAX_UTTERANCE_S * 100)
         self.last_result: WhisperResult | None = None  # not "last": that is a class score
+        # CPU ms of the decoding ``finish`` reused from a pause: the real-time stream waited
+        # for it after the speech ended, so the pipeline adds it to the latency.
+        self.deferred_ms = 0.0
         self.reset()
 
     def reset(self) -> None:
@@ -96,7 +106,7 @@ class WhisperRecognizer:
         self._levels_db: list[float] = []
         self._peak_db = -math.inf
         self._floor_db = math.inf  # quietest 100 ms so far
-        self._cached: tuple[int, WhisperResult] | None = None  # (frames decoded, result)
+        self._cached: tuple[float, WhisperResult] | None = None  # (CPU ms, result)
         self._speculative = 0
 
     def start(self) -> None:
@@ -128,12 +138,13 @@ class WhisperRecognizer:
     def _decode(self) -> WhisperResult:
         if self._cached is not None:
             return self._cached[1]
+        t0 = time.process_time()
         audio = np.concatenate(self._frames) if self._frames else np.zeros(0, np.float32)
         if audio.size < 4 * FRAME_SAMPLES:
             result = WhisperResult("", "", 0.0, 1.0)
         else:
-            result = self.model.transcribe(audio, self._prefix)
-        self._cached = (len(self._frames), result)
+            result = self.model.transcribe(audio, self._prefix, self._max_tokens)
+        self._cached = ((time.process_time() - t0) * 1000.0, result)
         return result
 
     def _words(self, result: WhisperResult) -> tuple[Word, ...]:
@@ -163,6 +174,7 @@ class WhisperRecognizer:
         return [w.text for w in self._words(self._decode())]
 
     def finish(self, trailing_pause_s: float = 0.0) -> Transcript:
+        self.deferred_ms = self._cached[0] if self._cached is not None else 0.0
         result = self._decode()
         self.last_result = result
         words = self._words(result)

@@ -486,7 +486,10 @@ class SpeechPipeline:
             # walking"): refuse rather than act on a fragment.
             intent, why = None, "max_length"
         confidence = min(word_conf, nlu_prob) if intent is not None else 0.0
-        finalize_ms = (_cpu_clock() - t0) * 1000.0
+        # An engine that decoded at the pause, before the endpointer closed the utterance
+        # (engine_whisper), did that work while the stream waited: it counts as finalisation.
+        finalize_ms = ((_cpu_clock() - t0) * 1000.0
+                       + float(getattr(self.recognizer, "deferred_ms", 0.0)))
         self._utterances += 1
         return UtteranceEvent(
             text=transcript.text,

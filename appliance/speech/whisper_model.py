@@ -145,14 +145,21 @@ class WhisperModel:
             if text else []
         return [*prefix, *self._start]
 
-    def transcribe(self, audio: np.ndarray, prefix: list[int]) -> WhisperResult:
-        """``audio``: float samples at 16 kHz, full scale 1.0."""
+    def token_count(self, text: str) -> int:
+        return len(self._tok.encode(text, add_special_tokens=False).ids)
+
+    def transcribe(self, audio: np.ndarray, prefix: list[int],
+                   max_tokens: int = 0) -> WhisperResult:
+        """``audio``: float samples at 16 kHz, full scale 1.0; ``max_tokens`` > 0 caps the
+        text (each decoding step costs 5-11 ms here, and a runaway repeats to the cap)."""
         pad = max(int(TRAILING_SILENCE_S * SAMPLE_RATE_HZ),
                   int(MIN_WINDOW_S * SAMPLE_RATE_HZ) - len(audio))
         x = np.concatenate([np.asarray(audio, dtype=np.float32), np.zeros(pad, np.float32)])
         feats = log_mel(x)[None]
         duration_s = len(audio) / SAMPLE_RATE_HZ
         budget = int(MAX_TOKENS_BASE + MAX_TOKENS_PER_S * min(duration_s, 5.0))
+        if max_tokens > 0:
+            budget = min(budget, max_tokens)
         result = self._model.generate(
             self._ct2.StorageView.from_array(feats), [prefix], beam_size=BEAM_SIZE,
             max_length=len(prefix) + budget, return_scores=True, return_no_speech_prob=True,

@@ -5,13 +5,18 @@ from __future__ import annotations
 
 import logging
 import shutil
+import time
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from appliance.speech.capture import read_wav, split_frames
-from appliance.speech.engine_whisper import OTHER_TOKEN, WhisperRecognizer
+from appliance.speech.engine_whisper import (
+    OTHER_TOKEN,
+    WhisperRecognizer,
+    collapse_wake_segments,
+)
 from appliance.speech.grammar import CommandVocabulary
 from appliance.speech.recognizer import EngineUnavailable
 from appliance.speech.whisper_features import N_MELS, log_mel, mel_filters
@@ -63,6 +68,16 @@ def test_repetitions_are_collapsed_and_runaways_dropped(raw, kept):
     assert collapse_repeats(raw) == kept
 
 
+@pytest.mark.parametrize(("words", "kept"), [
+    ("robot robot walk robot walk robot", "robot walk"),
+    ("hey robot stop robot stop", "hey robot stop"),
+    ("robot stop robot slow down", "robot stop robot slow down"),  # two commands: the gate
+    ("robot walk", "robot walk"),                                  # takes the last
+])
+def test_copies_of_one_command_after_the_wake_word_are_one(words, kept):
+    assert collapse_wake_segments(words.split(), ("robot",)) == kept.split()
+
+
 def _model_copy(tmp_path: Path, broken: str | None) -> Path:
     """The model folder as links to the installed files, one of them replaced."""
     source = default_model_dir()
@@ -103,13 +118,20 @@ class ScriptedModel:
     def __init__(self, result: WhisperResult) -> None:
         self.result = result
         self.calls = 0
+        self.busy_s = 0.0
 
     def prompt_tokens(self, phrases):
         self.phrases = list(phrases)
         return [0]
 
-    def transcribe(self, audio, prefix):
+    def token_count(self, text):
+        return len(text.split())
+
+    def transcribe(self, audio, prefix, max_tokens=0):
         self.calls += 1
+        t0 = time.process_time()
+        while time.process_time() - t0 < self.busy_s:  # decoding costs CPU
+            pass
         return self.result
 
 
@@ -129,7 +151,9 @@ def _speak(rec: WhisperRecognizer, loud_frames: int, quiet_frames: int) -> None:
 def test_words_that_are_no_command_become_the_gates_garbage_word():
     model = ScriptedModel(WhisperResult("Robot, what time is it?", "", -0.2, 0.01))
     rec = WhisperRecognizer(_vocab(), model=model)  # type: ignore[arg-type]
-    assert model.phrases == ["Robot, stand up.", "Robot, stop moving."]
+    # The wake word alone opens and closes the prompt: "robot" said alone is then written as
+    # "Robot." rather than continued with a command of the prompt.
+    assert model.phrases == ["Robot.", "Robot, stand up.", "Robot, stop moving.", "Robot."]
     _speak(rec, 50, 20)
     words = [w.text for w in rec.finish().words]
     assert words[0] == "robot" and set(words[1:]) == {OTHER_TOKEN}
@@ -156,6 +180,7 @@ def test_a_likely_silence_gives_nothing(caplog):
 
 def test_the_partial_is_decoded_once_per_pause_and_reused_at_the_end():
     model = ScriptedModel(WhisperResult("Robot, stop.", "", -0.1, 0.0))
+    model.busy_s = 0.03
     rec = WhisperRecognizer(_vocab(), model=model)  # type: ignore[arg-type]
     _speak(rec, 50, 5)
     assert rec.partial() == []  # 50 ms of pause: not yet
@@ -167,11 +192,14 @@ def test_the_partial_is_decoded_once_per_pause_and_reused_at_the_end():
     assert rec.partial() == ["robot", "stop"]
     rec.finish()
     assert model.calls == 1
+    # The stream waited for that decoding after the speech: the pipeline adds it to latency.
+    assert rec.deferred_ms >= 25.0
     _speak(rec, 50, 20)  # speech after a pause makes the decoding stale
     rec.partial()
     rec.feed(np.full(160, 8000, np.int16))
     rec.finish()
     assert model.calls == 3
+    assert rec.deferred_ms == 0.0  # decoded in finish itself: already in finalisation
 
 
 # The real model inside the real pipeline.
