@@ -60,9 +60,12 @@ def ensure_set(out: Path, split: str, small: bool) -> Path:
 
 
 def voice_process_rss_mb(engine: str) -> float | None:
-    """Peak RSS of a fresh process that builds the pipeline and transcribes the demo files."""
+    """Peak RSS of a fresh process that builds the pipeline and transcribes the demo files.
+
+    VmHWM, not ru_maxrss: the latter survives exec and so carries the forking benchmark's own
+    peak into the child's figure."""
     code = (
-        "import resource, sys\n"
+        "import sys\n"
         "from pathlib import Path\n"
         "from appliance.speech.pipeline import SpeechPipeline\n"
         "from appliance.speech.capture import WavFileSource\n"
@@ -70,7 +73,7 @@ def voice_process_rss_mb(engine: str) -> float | None:
         f"p = SpeechPipeline.from_config(engine={engine!r})\n"
         "for f in sorted(Path('appliance/speech/data/demo').glob('*.wav')):\n"
         "    p.reset(); p.run(WavFileSource(f), ListPublisher())\n"
-        "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)\n"
+        "print([l.split()[1] for l in open('/proc/self/status') if l.startswith('VmHWM')][0])\n"
     )
     r = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True)
     if r.returncode != 0:

@@ -37,7 +37,7 @@ class DenoiseConfig:
 
 @dataclass(frozen=True)
 class SpeechConfig:
-    engine: str = "pocketsphinx"
+    engine: str = "whisper"
     wake_word: str = "robot"
     #: After an utterance that is only the wake word, the next one within this time is taken
     #: as the command ("robot ... stop"). 0 disables.

@@ -47,6 +47,7 @@ NO_SPEECH_LOGPROB = -1.0
 # their non-commands fired (before: 3 of 26, Whisper copying "Robot, stop moving." from the
 # prompt at -1.0..-1.2) and no clean command was lost.
 MIN_AVG_LOGPROB = -0.9
+EXACT_PHRASES = True  # the words after the wake word must be one command phrase (see _words)
 PROMPT_STYLE = "wake_alone"  # "Robot. Robot, stand up. ... Robot." (see _prompt)
 
 
@@ -78,6 +79,7 @@ class WhisperRecognizer:
         except WhisperUnavailable as exc:
             raise EngineUnavailable(str(exc)) from None
         self.vocab = dataclasses.replace(vocab, garbage=(*vocab.garbage, OTHER_TOKEN))
+        self._phrases = set(vocab.phrases)
         self._known = ({w for p in vocab.phrases for w in p.split()}
                        | set(vocab.wake_word.split()) | set(vocab.fillers))
         self.wake_words = tuple(vocab.wake_word.split())
@@ -164,7 +166,24 @@ class WhisperRecognizer:
         confidence = math.exp(min(result.avg_logprob, 0.0))
         words = [w if w in self._known else OTHER_TOKEN
                  for w in collapse_wake_segments(normalize_words(result.text), self.wake_words)]
+        if EXACT_PHRASES:
+            words = self._exact(words)
         return tuple(Word(w, confidence) for w in words)
+
+    def _exact(self, words: list[str]) -> list[str]:
+        """Words after the last wake word that are command words but no command phrase
+        ("robot, hello there" written "robot slow there") get the garbage word: Whisper
+        writes what it heard, so a text that is no phrase of the intents file is no command,
+        and the NLU's tolerance of paraphrase is for grammar decoders' near-misses."""
+        n = len(self.wake_words)
+        at = max((i for i in range(len(words) - n + 1)
+                  if tuple(words[i : i + n]) == self.wake_words), default=-1)
+        if at < 0:
+            return words
+        after = [w for w in words[at + n :] if w not in self.vocab.fillers]
+        if not after or OTHER_TOKEN in after or " ".join(after) in self._phrases:
+            return words
+        return [*words, OTHER_TOKEN]
 
     def partial(self) -> list[str]:
         if self._cached is None:

@@ -104,6 +104,13 @@ def _with_wearer(cfg: SpeechConfig, name: str, strict: bool) -> SpeechConfig:
         log.warning("speech: wearer profile refused, the generic %s engine runs: %s",
                     cfg.engine, exc)
         return cfg.replace(wearer="")
+    if cfg.engine == "whisper" and not strict:
+        # A profile adapts the embedding engine's command model. The whisper engine, generic,
+        # measured better than a profile in the embedding engine (docs/wearers.md), so the
+        # configured engine wins; ``eval-speech --wearer`` still measures the profile.
+        log.warning("speech: wearer %s's profile adapts the embedding engine; the configured "
+                    "whisper engine runs without it (docs/wearers.md)", name)
+        return cfg.replace(wearer="")
     # The profile's model runs in the embedding engine, or as the fusion engine's second
     # opinion when that is the configured engine.
     engine = "fusion" if cfg.engine == "fusion" else "embedding"

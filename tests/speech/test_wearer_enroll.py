@@ -47,7 +47,7 @@ def test_enroll_writes_a_private_checked_profile_with_a_report(enrolled, capsys)
     assert report["takes"] >= 20 and report["held_back"]
     for key in ("held_back_generic", "held_back_adapted", "held_back_default"):
         assert report[key]["commands"] >= 5
-    assert report["held_back_default"]["engine"] == "pocketsphinx"
+    assert report["held_back_default"]["engine"] == "whisper"  # the generic default engine
     # Adapted thresholds are never below the generic model's.
     assert all(t["threshold"] >= t["generic"] for t in report["thresholds"].values())
     assert (profile.path / "takes" / "takes.csv").is_file()
@@ -87,13 +87,26 @@ def test_the_configured_wearer_runs_unless_an_engine_is_named(enrolled, tmp_path
 
     _, profiles, _ = enrolled
     config = tmp_path / "exovoice.toml"
-    config.write_text(f'[speech]\nprofiles_dir = "{profiles}"\nwearer = "anna"\n')
+    config.write_text(f'[speech]\nengine = "embedding"\nprofiles_dir = "{profiles}"\n'
+                      'wearer = "anna"\n')
     pipe = SpeechPipeline.from_config(config)
     assert pipe.engine == "embedding" and pipe.config.wearer == "anna"
     assert pipe.config.command_model_dir is not None
     assert pipe.config.command_model_dir.parent.parent == profiles.resolve()
     other = SpeechPipeline.from_config(config, engine="pocketsphinx")
     assert other.engine == "pocketsphinx" and other.config.wearer == ""
+
+
+def test_with_the_default_whisper_engine_a_profile_is_not_used(enrolled, tmp_path, caplog):
+    from appliance.speech.pipeline import SpeechPipeline
+
+    _, profiles, _ = enrolled
+    config = tmp_path / "exovoice.toml"
+    config.write_text(f'[speech]\nprofiles_dir = "{profiles}"\nwearer = "anna"\n')
+    with caplog.at_level(logging.WARNING, logger="appliance.speech.pipeline"):
+        pipe = SpeechPipeline.from_config(config)
+    assert pipe.engine == "whisper" and pipe.config.wearer == ""
+    assert any("whisper engine runs without it" in r.getMessage() for r in caplog.records)
 
 
 def test_a_damaged_profile_is_refused_and_the_generic_model_runs(enrolled, tmp_path, caplog,
@@ -110,7 +123,7 @@ def test_a_damaged_profile_is_refused_and_the_generic_model_runs(enrolled, tmp_p
     config.write_text(f'[speech]\nprofiles_dir = "{copy}"\nwearer = "anna"\n')
     with caplog.at_level(logging.WARNING, logger="appliance.speech.pipeline"):
         pipe = SpeechPipeline.from_config(config)
-    assert pipe.engine == "pocketsphinx" and pipe.config.wearer == ""
+    assert pipe.engine == "whisper" and pipe.config.wearer == ""
     assert any("wearer profile refused" in r.getMessage() and "sha256" in r.getMessage()
                for r in caplog.records)
     write_wav(tmp_path / "quiet.wav", np.zeros(16000, np.int16))

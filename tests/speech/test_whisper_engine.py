@@ -160,6 +160,20 @@ def test_words_that_are_no_command_become_the_gates_garbage_word():
     assert OTHER_TOKEN in rec.vocab.garbage
 
 
+@pytest.mark.parametrize(("text", "refused"), [
+    ("Robot, stand up please.", False),
+    ("Okay robot, stop.", False),
+    ("Robot, stop up.", True),   # command words, but no command phrase
+    ("Robot.", False),           # the wake word alone arms the gate
+])
+def test_command_words_that_are_no_command_phrase_are_refused(text, refused):
+    model = ScriptedModel(WhisperResult(text, "", -0.2, 0.01))
+    rec = WhisperRecognizer(_vocab(), model=model)  # type: ignore[arg-type]
+    _speak(rec, 50, 20)
+    words = [w.text for w in rec.finish().words]
+    assert (OTHER_TOKEN in words) is refused
+
+
 def test_confidence_is_the_mean_token_probability():
     model = ScriptedModel(WhisperResult("Robot, stand up.", "", -0.5, 0.01))
     rec = WhisperRecognizer(_vocab(), model=model)  # type: ignore[arg-type]
