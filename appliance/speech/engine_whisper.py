@@ -47,6 +47,10 @@ NO_SPEECH_LOGPROB = -1.0
 # their non-commands fired (before: 3 of 26, Whisper copying "Robot, stop moving." from the
 # prompt at -1.0..-1.2) and no clean command was lost.
 MIN_AVG_LOGPROB = -0.9
+# Command words' mean probability without the prompt (see command_support). Chosen on the tune
+# voices (docs/speech.md): of 20 command texts Whisper wrote that were not said, 12 are under
+# 0.05 (every "Robot, stop moving." copied from the prompt among them), and 3 of 89 said ones.
+MIN_UNPROMPTED_P = 0.05
 EXACT_PHRASES = True  # the words after the wake word must be one command phrase (see _words)
 PROMPT_STYLE = "wake_alone"  # "Robot. Robot, stand up. ... Robot." (see _prompt)
 
@@ -80,9 +84,10 @@ class WhisperRecognizer:
             raise EngineUnavailable(str(exc)) from None
         self.vocab = dataclasses.replace(vocab, garbage=(*vocab.garbage, OTHER_TOKEN))
         self._phrases = set(vocab.phrases)
+        self.wake_words = tuple(vocab.wake_word.split())
+        self._skip_words = frozenset(self.wake_words) | frozenset(vocab.fillers)
         self._known = ({w for p in vocab.phrases for w in p.split()}
                        | set(vocab.wake_word.split()) | set(vocab.fillers))
-        self.wake_words = tuple(vocab.wake_word.split())
         phrases = vocab.prompt_phrases or vocab.phrases[-7:]
         wake = vocab.wake_word.capitalize()
         if PROMPT_STYLE == "wake_each":
@@ -145,7 +150,8 @@ class WhisperRecognizer:
         if audio.size < 4 * FRAME_SAMPLES:
             result = WhisperResult("", "", 0.0, 1.0)
         else:
-            result = self.model.transcribe(audio, self._prefix, self._max_tokens)
+            result = self.model.transcribe(audio, self._prefix, self._max_tokens,
+                                           self._skip_words)
         self._cached = ((time.process_time() - t0) * 1000.0, result)
         return result
 
@@ -166,9 +172,27 @@ class WhisperRecognizer:
         confidence = math.exp(min(result.avg_logprob, 0.0))
         words = [w if w in self._known else OTHER_TOKEN
                  for w in collapse_wake_segments(normalize_words(result.text), self.wake_words)]
+        support = self.command_support(result)
+        if support is not None and support < MIN_UNPROMPTED_P:
+            log.info("speech: whisper wrote %r, but without the prompt its command words have "
+                     "p=%.3f (< %.3f): taken as the wake word alone", result.text, support,
+                     MIN_UNPROMPTED_P)
+            words = [w for w in words if w in self.wake_words][: len(self.wake_words)]
         if EXACT_PHRASES:
             words = self._exact(words)
         return tuple(Word(w, confidence) for w in words)
+
+    def command_support(self, result: WhisperResult) -> float | None:
+        """Mean probability of the command words' tokens with the prompt taken away, or None
+        when the text has none. Whisper continues a lone "robot" with a command copied from
+        the prompt ("Robot, stop moving."); forced through the decoder without the prompt,
+        those words get p < 0.02, while words that were said keep theirs (the demo's "stop":
+        0.68). The wake word and fillers are not counted: without the prompt Whisper finds
+        "robot" improbable in any voice."""
+        probs = [p for token, p in result.unprompted
+                 if (word := token.strip().lower().strip(".,?!")) and word.isalpha()
+                 and word not in self._skip_words]
+        return float(np.mean(probs)) if probs else None
 
     def _exact(self, words: list[str]) -> list[str]:
         """Words after the last wake word that are command words but no command phrase

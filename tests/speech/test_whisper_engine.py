@@ -3,6 +3,7 @@ the real model (tiny.en from its wheel) inside the real pipeline on real WAV aud
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import shutil
 import time
@@ -127,7 +128,7 @@ class ScriptedModel:
     def token_count(self, text):
         return len(text.split())
 
-    def transcribe(self, audio, prefix, max_tokens=0):
+    def transcribe(self, audio, prefix, max_tokens=0, skip_words=frozenset()):
         self.calls += 1
         t0 = time.process_time()
         while time.process_time() - t0 < self.busy_s:  # decoding costs CPU
@@ -174,6 +175,24 @@ def test_command_words_that_are_no_command_phrase_are_refused(text, refused):
     assert (OTHER_TOKEN in words) is refused
 
 
+def test_command_words_the_audio_does_not_support_leave_the_wake_word_alone(monkeypatch):
+    import appliance.speech.engine_whisper as ew
+
+    monkeypatch.setattr(ew, "MIN_UNPROMPTED_P", 0.05)
+    copied = WhisperResult("Robot, stop moving.", "", -0.3, 0.0,
+                           ((" Robot", 0.0), (",", 0.02), (" stop", 0.01), (" moving", 0.0),
+                            (".", 0.2)))
+    rec = WhisperRecognizer(_vocab(), model=ScriptedModel(copied))  # type: ignore[arg-type]
+    assert rec.command_support(copied) == pytest.approx(0.005)
+    _speak(rec, 50, 20)
+    assert [w.text for w in rec.finish().words] == ["robot"]  # arms the gate, moves nothing
+    said = dataclasses.replace(copied, unprompted=((" Robot", 0.0), (" stop", 0.6),
+                                                   (" moving", 0.3), (".", 0.4)))
+    rec = WhisperRecognizer(_vocab(), model=ScriptedModel(said))  # type: ignore[arg-type]
+    _speak(rec, 50, 20)
+    assert [w.text for w in rec.finish().words] == ["robot", "stop", "moving"]
+
+
 def test_confidence_is_the_mean_token_probability():
     model = ScriptedModel(WhisperResult("Robot, stand up.", "", -0.5, 0.01))
     rec = WhisperRecognizer(_vocab(), model=model)  # type: ignore[arg-type]
@@ -217,6 +236,25 @@ def test_the_partial_is_decoded_once_per_pause_and_reused_at_the_end():
 
 
 # The real model inside the real pipeline.
+
+
+@pytest.fixture(scope="module")
+def real_model():
+    from appliance.speech.whisper_model import WhisperModel
+
+    return WhisperModel()
+
+
+@pytest.mark.parametrize(("text", "kept"), [
+    ("Robot. Stop. Robot, stop.", "Robot. Stop."),  # "robot" alone, then the command
+    ("Robot, stop moving. Robot, stop", "Robot, stop moving."),
+    ("Robot, stop", ""),  # no sentence is complete: the full budget is decoded
+])
+def test_the_text_is_the_first_sentence_with_more_than_the_wake_word(real_model, text, kept):
+    tok = real_model._tok
+    ids = tok.encode(" " + text, add_special_tokens=False).ids
+    cut = real_model._first_sentence(ids, frozenset({"robot"}))
+    assert tok.decode(ids[:cut]).strip() == kept
 
 
 @pytest.fixture(scope="module")
