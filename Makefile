@@ -15,6 +15,9 @@ $(STAMP): requirements.lock pyproject.toml
 	@# setuptools warns on every editable install that a folder named like the package can
 	@# shadow it; here that folder is the package itself, so the warning is noise.
 	PYTHONWARNINGS=ignore $(PY) -m pip install -q --no-deps --no-build-isolation -e .
+	@# Whisper's weights as int8 on disk (appliance/speech/data/whisper_int8, 39 MB, pinned
+	@# by sha256): the voice process then loads without float copies (docs/speech.md).
+	$(PY) -m appliance.speech.whisper_int8
 	touch $(STAMP)
 
 venv: $(STAMP)
