@@ -96,6 +96,8 @@ wav=$(ls /opt/exovoice/venv/lib/python3*/site-packages/appliance/speech/data/dem
 heard=$(runuser -u exovoice -- /opt/exovoice/venv/bin/exovoice transcribe \
         --config /boot/firmware/exovoice.toml "$wav" 2>&1 | tr '\n' ' ')
 echo "PROBE heard_demo $heard"
+int8=$(ls /opt/exovoice/venv/lib/python3*/site-packages/appliance/speech/data/whisper_int8/ 2>&1)
+echo "PROBE whisper_int8 $(echo "$int8" | tr '\n' ' ')"
 echo "PROBE failed $(systemctl --failed --no-legend --plain | awk '{print $1}' | tr '\n' ' ')"
 # A unit that failed at any point of the boot, even if restarted or stopped since.
 journalctl -b --no-pager -o cat | grep -E "Failed with result|Failed to start" \
@@ -265,6 +267,10 @@ def check_good_boot(b: Boot, r: Results) -> None:
     heard = first(b, "heard_demo")
     r.check('"intent": "stop"' in heard, "the default speech engine hears the shipped "
             "'robot stop' recording as stop", heard[:300])
+    r.check('"engine": "whisper"' in heard, "... and that engine is Whisper", heard[:300])
+    int8 = first(b, "whisper_int8")
+    r.check("model.bin" in int8 and "QUANTIZED_INT8" in int8,
+            "Whisper's int8 copy is in the image (no float copies at load)", int8[:200])
     r.check(first(b, "root_mount").startswith("ro"), "root file system is read-only",
             first(b, "root_mount"))
     r.check(first(b, "boot_mount").startswith("ro"), "boot partition is read-only",

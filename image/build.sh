@@ -95,8 +95,12 @@ log "validating the config and rendering its [image] settings"
 log "compiling the MCP2515 overlay"
 dtc -@ -I dts -O dtb -o "$WORK/exovoice-mcp2515.dtbo" "$IMAGE_SRC/overlay/exovoice-mcp2515.dts"
 
-log "building the exovoice wheel from this checkout"
+log "building the exovoice wheel from this checkout (with Whisper's int8 copy)"
+"$PY" -m appliance.speech.whisper_int8
 "$UV" build --wheel --quiet -o "$WORK/wheel" "$REPO"
+"$PY" -c 'import sys, zipfile; sys.exit(not any(n.endswith("whisper_int8/model.bin")
+    for n in zipfile.ZipFile(sys.argv[1]).namelist()))' "$WORK"/wheel/exovoice-*.whl \
+    || { echo "the wheel lacks appliance/speech/data/whisper_int8/model.bin" >&2; exit 1; }
 WHEEL=$(ls "$WORK"/wheel/exovoice-*.whl)
 export WHEEL
 
@@ -168,7 +172,6 @@ mv "$DIST/$NAME.img.xz.part" "$DIST/$NAME.img.xz"
 IMG_MIB=$(( $(stat -c %s "$IMG") / 1048576 ))
 XZ_MIB=$(awk "BEGIN { printf \"%.1f\", $(stat -c %s "$DIST/$NAME.img.xz") / 1048576 }")
 log "done: $DIST/$NAME.img.xz ($XZ_MIB MiB compressed, $IMG_MIB MiB on the card), sha256 $(cut -d' ' -f1 "$DIST/$NAME.img.xz.sha256")"
-if [ -z "$VOSK_MODEL" ]; then
-    log "speech engine: pocketsphinx (no VOSK_MODEL given; make image VOSK_MODEL=model.zip installs a Vosk model)"
-fi
+ENGINE=$(sed -n 's/^engine *= *"\([a-z]*\)".*/\1/p' "$WORK/config/exovoice.toml" | head -1)
+log "speech engine: ${ENGINE:-whisper} (the card's exovoice.toml)$( [ -n "$VOSK_MODEL" ] || echo "; no Vosk model installed (make image VOSK_MODEL=model.zip)")"
 printf 'image_build_s=%s image_mib=%s image_xz_mib=%s\n' "$(( $(date +%s) - START_S ))" "$IMG_MIB" "$XZ_MIB" > "$WORK/build-stats.txt"

@@ -47,12 +47,16 @@ NO_SPEECH_LOGPROB = -1.0
 # their non-commands fired (before: 3 of 26, Whisper copying "Robot, stop moving." from the
 # prompt at -1.0..-1.2) and no clean command was lost.
 MIN_AVG_LOGPROB = -0.9
-# Command words' mean probability without the prompt (see command_support). Chosen on the tune
-# voices (docs/speech.md): of 20 command texts Whisper wrote that were not said, 12 are under
-# 0.05 (every "Robot, stop moving." copied from the prompt among them), and 3 of 89 said ones.
-MIN_UNPROMPTED_P = 0.05
+# Command words' mean probability without the prompt (see command_support), at the end of an
+# utterance and for the partial hypothesis. The partial's is stricter: an unsupported command
+# there closes the utterance after the short hangover, before the command that follows
+# "robot," arrives. Chosen on the tune voices (docs/speech.md), from 0 / 0.005 / 0.05 at the
+# end: clean IER 1.8 / 3.7 / 7.4 %, fan 5 dB 50 / 43 / 50 %, babble 10 dB 43 / 29 / 36 %,
+# no false activation in any.
+MIN_UNPROMPTED_P = 0.005
+MIN_UNPROMPTED_P_PARTIAL = 0.05
 EXACT_PHRASES = True  # the words after the wake word must be one command phrase (see _words)
-PROMPT_STYLE = "wake_alone"  # "Robot. Robot, stand up. ... Robot." (see _prompt)
+PROMPT_STYLE = "wake_alone"  # "Robot. Robot, stand up. ... Robot." (docs/speech.md)
 
 
 def collapse_wake_segments(words: list[str], wake: tuple[str, ...]) -> list[str]:
@@ -155,7 +159,7 @@ class WhisperRecognizer:
         self._cached = ((time.process_time() - t0) * 1000.0, result)
         return result
 
-    def _words(self, result: WhisperResult) -> tuple[Word, ...]:
+    def _words(self, result: WhisperResult, final: bool = True) -> tuple[Word, ...]:
         if not result.text:
             if result.raw_text:
                 log.info("speech: whisper wrote %r: a repetition, taken for a hallucination",
@@ -173,10 +177,12 @@ class WhisperRecognizer:
         words = [w if w in self._known else OTHER_TOKEN
                  for w in collapse_wake_segments(normalize_words(result.text), self.wake_words)]
         support = self.command_support(result)
-        if support is not None and support < MIN_UNPROMPTED_P:
-            log.info("speech: whisper wrote %r, but without the prompt its command words have "
-                     "p=%.3f (< %.3f): taken as the wake word alone", result.text, support,
-                     MIN_UNPROMPTED_P)
+        floor = MIN_UNPROMPTED_P if final else MIN_UNPROMPTED_P_PARTIAL
+        if support is not None and support < floor:
+            if final:
+                log.info("speech: whisper wrote %r, but without the prompt its command words "
+                         "have p=%.3f (< %.3f): taken as the wake word alone", result.text,
+                         support, floor)
             words = [w for w in words if w in self.wake_words][: len(self.wake_words)]
         if EXACT_PHRASES:
             words = self._exact(words)
@@ -214,7 +220,7 @@ class WhisperRecognizer:
             if self._speculative >= MAX_SPECULATIVE or not self._in_pause():
                 return []
             self._speculative += 1
-        return [w.text for w in self._words(self._decode())]
+        return [w.text for w in self._words(self._decode(), final=False)]
 
     def finish(self, trailing_pause_s: float = 0.0) -> Transcript:
         self.deferred_ms = self._cached[0] if self._cached is not None else 0.0

@@ -213,6 +213,7 @@ def test_command_words_the_audio_does_not_support_leave_the_wake_word_alone(monk
     import appliance.speech.engine_whisper as ew
 
     monkeypatch.setattr(ew, "MIN_UNPROMPTED_P", 0.05)
+    monkeypatch.setattr(ew, "MIN_UNPROMPTED_P_PARTIAL", 0.05)
     copied = WhisperResult("Robot, stop moving.", "", -0.3, 0.0,
                            ((" Robot", 0.0), (",", 0.02), (" stop", 0.01), (" moving", 0.0),
                             (".", 0.2)))
