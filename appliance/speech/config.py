@@ -53,6 +53,9 @@ class SpeechConfig:
     vosk_model: str = "vosk-model-small-en-us-0.15"
     #: The embedding engine's command model folder; None: the one shipped in the package.
     command_model_dir: Path | None = None
+    #: The whisper engine's model folder; None: the int8 copy, else the wheel's float file.
+    #: Either way its files must match the pins in whisper_model.py.
+    whisper_model_dir: Path | None = None
     input_device: str = ""  # substring of the PortAudio device name; "" = default input
     #: The active wearer's profile (``exovoice enroll``); "" = the generic model.
     wearer: str = ""
@@ -179,6 +182,7 @@ def parse_speech_config(table: Any, source: str | None = None) -> SpeechConfig:
         models_dir=_path(s, "models_dir", d.models_dir, base) or d.models_dir,
         vosk_model=vosk_model,
         command_model_dir=_path(s, "command_model_dir", None, base),
+        whisper_model_dir=_path(s, "whisper_model_dir", None, base),
         input_device=s.string("input_device", d.input_device),
         wearer=_wearer(s),
         profiles_dir=_path(s, "profiles_dir", d.profiles_dir, base) or d.profiles_dir,

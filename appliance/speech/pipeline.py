@@ -182,6 +182,7 @@ class SpeechPipeline:
         recognizer = create_recognizer(
             cfg.engine, vocab, models_dir=cfg.models_dir, vosk_model=cfg.vosk_model,
             pocketsphinx=cfg.pocketsphinx, command_model_dir=cfg.command_model_dir,
+            whisper_model_dir=cfg.whisper_model_dir,
         )
         vocab = getattr(recognizer, "vocab", vocab)
         return cls(cfg, recognizer, vocab, parser)

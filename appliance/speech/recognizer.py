@@ -69,7 +69,7 @@ class PocketsphinxSettings:
 def create_recognizer(
     engine: str, vocab: CommandVocabulary, *, models_dir: Path | None = None,
     vosk_model: str = "", pocketsphinx: PocketsphinxSettings | None = None,
-    command_model_dir: Path | None = None,
+    command_model_dir: Path | None = None, whisper_model_dir: Path | None = None,
 ) -> Recognizer:
     if engine == "pocketsphinx":
         from appliance.speech.engine_pocketsphinx import PocketsphinxRecognizer
@@ -86,7 +86,7 @@ def create_recognizer(
     if engine == "whisper":
         from appliance.speech.engine_whisper import WhisperRecognizer
 
-        return WhisperRecognizer(vocab)
+        return WhisperRecognizer(vocab, whisper_model_dir)
     if engine == "vosk":
         from appliance.speech.engine_vosk import VoskRecognizer, resolve_vosk_model
 

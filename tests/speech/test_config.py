@@ -6,12 +6,12 @@ from appliance.speech.config import load_speech_config, parse_speech_config
 
 def test_shipped_config_parses():
     cfg = load_speech_config()
-    assert cfg.engine == "pocketsphinx" and cfg.wake_word == "robot"
+    assert cfg.engine == "whisper" and cfg.wake_word == "robot"
     assert cfg.endpoint.hangover_complete_s <= cfg.endpoint.hangover_incomplete_s
 
 
 def test_defaults_from_empty_table():
-    assert parse_speech_config(None).engine == "pocketsphinx"
+    assert parse_speech_config(None).engine == "whisper"
 
 
 def test_raw_min_snr_is_read():

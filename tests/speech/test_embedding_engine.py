@@ -103,9 +103,9 @@ def test_a_model_for_other_commands_is_refused(embedding_pipeline):
 def test_a_missing_model_keeps_the_voice_process_down_without_a_traceback(tmp_path):
     shipped = (ROOT / "config" / "exovoice.toml").read_text()
     cfg = tmp_path / "exovoice.toml"
-    assert 'engine = "pocketsphinx"' in shipped
+    assert 'engine = "whisper"' in shipped
     cfg.write_text(shipped.replace(
-        'engine = "pocketsphinx"',
+        'engine = "whisper"',
         f'engine = "embedding"\ncommand_model_dir = "{tmp_path / "nomodel"}"', 1))
     r = subprocess.run([sys.executable, "-m", "appliance.cli", "voice", "--config", str(cfg),
                         "--socket", str(tmp_path / "s.sock"), "--wav",
