@@ -15,13 +15,9 @@ import pytest
 from appliance.speech.capture import read_wav, split_frames
 from appliance.speech.engine_embedding import OTHER_TOKEN, EmbeddingRecognizer
 from appliance.speech.recognizer import EngineUnavailable
-from tests.speech.speech_helpers import DEMO_DIR
+from tests.speech.speech_helpers import DEMO_DIR, DEMO_INTENTS
 
 ROOT = Path(__file__).resolve().parents[2]
-DEMO_INTENTS = {
-    "01_sit.wav": "sit", "02_stand.wav": "stand", "03_walk.wav": "walk",
-    "04_speed_up.wav": "speed_up", "05_slow_down.wav": "slow_down", "06_stop.wav": "stop",
-}
 
 
 def events(pipeline, samples: np.ndarray):

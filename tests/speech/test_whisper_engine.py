@@ -32,12 +32,7 @@ from appliance.speech.whisper_model import (
     float_model_dir,
     verify_model_dir,
 )
-from tests.speech.speech_helpers import DEMO_DIR
-
-DEMO_INTENTS = {
-    "01_sit.wav": "sit", "02_stand.wav": "stand", "03_walk.wav": "walk",
-    "04_speed_up.wav": "speed_up", "05_slow_down.wav": "slow_down", "06_stop.wav": "stop",
-}
+from tests.speech.speech_helpers import DEMO_DIR, DEMO_INTENTS
 
 
 def test_features_have_whispers_frame_rate_and_an_even_count():
