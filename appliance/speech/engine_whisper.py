@@ -50,9 +50,9 @@ MIN_AVG_LOGPROB = -0.9
 # Command words' mean probability without the prompt (see command_support), at the end of an
 # utterance and for the partial hypothesis. The partial's is stricter: an unsupported command
 # there closes the utterance after the short hangover, before the command that follows
-# "robot," arrives. Chosen on the tune voices (docs/speech.md), from 0 / 0.005 / 0.05 at the
-# end: clean IER 1.8 / 3.7 / 7.4 %, fan 5 dB 50 / 43 / 50 %, babble 10 dB 43 / 29 / 36 %,
-# no false activation in any.
+# "robot," arrives. Chosen on the tune voices (docs/speech.md): no check / these two floors /
+# 0.05 for both gave clean IER 1.8 / 3.7 / 7.4 %, fan 5 dB 50 / 43 / 50 %, babble 10 dB
+# 43 / 29 / 36 %, no false activation in any.
 MIN_UNPROMPTED_P = 0.005
 MIN_UNPROMPTED_P_PARTIAL = 0.05
 EXACT_PHRASES = True  # the words after the wake word must be one command phrase (see _words)
