@@ -26,6 +26,15 @@ def pipeline() -> SpeechPipeline:
 
 
 @pytest.fixture(scope="module")
+def grammar_pipeline() -> SpeechPipeline:
+    """PocketSphinx: its word times cut "robot" out of a recording (Whisper gives none), and
+    it hears that "robot" alone as the wake word alone, which the armed-window test needs;
+    Whisper writes that clip as "Robot, roll dot." and refuses it (docs/speech.md, known
+    limits). The rule under test is the pipeline's, the same for every engine."""
+    return SpeechPipeline.from_config(None, engine="pocketsphinx")
+
+
+@pytest.fixture(scope="module")
 def bank():  # type: ignore[no-untyped-def]
     return load_prompt_bank(load_prompt_list().language("en"), volume_db=-6.0)
 
@@ -70,7 +79,8 @@ def test_walking_played_into_the_microphone_gives_no_intent(
 
 @pytest.mark.parametrize("leak_db", [-20.0, 0.0])
 def test_prompts_in_an_armed_window_do_not_become_commands(
-        pipeline: SpeechPipeline, bank, leak_db: float) -> None:  # type: ignore[no-untyped-def]
+        grammar_pipeline: SpeechPipeline, bank,  # type: ignore[no-untyped-def]
+        leak_db: float) -> None:
     """"robot" alone arms the next utterance for 3 s; the appliance answers with its earcon
     and then (say, a late confirmation) "walking" into the microphone inside that window.
 
@@ -80,6 +90,7 @@ def test_prompts_in_an_armed_window_do_not_become_commands(
     but the window is spent on the appliance's own voice).
     """
     recording = read_wav(DEMO / "06_stop.wav")
+    pipeline = grammar_pipeline
     robot = recording[:_wake_word_end(pipeline, recording)]
     mic = np.concatenate((room(0.3), robot, room(3.0)))
 
