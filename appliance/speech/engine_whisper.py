@@ -55,8 +55,6 @@ MIN_AVG_LOGPROB = -0.9
 # 43 / 29 / 36 %, no false activation in any.
 MIN_UNPROMPTED_P = 0.005
 MIN_UNPROMPTED_P_PARTIAL = 0.05
-EXACT_PHRASES = True  # the words after the wake word must be one command phrase (see _words)
-PROMPT_STYLE = "wake_alone"  # "Robot. Robot, stand up. ... Robot." (docs/speech.md)
 
 
 def collapse_wake_segments(words: list[str], wake: tuple[str, ...]) -> list[str]:
@@ -90,16 +88,13 @@ class WhisperRecognizer:
         self._phrases = set(vocab.phrases)
         self.wake_words = tuple(vocab.wake_word.split())
         self._skip_words = frozenset(self.wake_words) | frozenset(vocab.fillers)
-        self._known = ({w for p in vocab.phrases for w in p.split()}
-                       | set(vocab.wake_word.split()) | set(vocab.fillers))
+        self._known = {w for p in vocab.phrases for w in p.split()} | self._skip_words
         phrases = vocab.prompt_phrases or vocab.phrases[-7:]
         wake = vocab.wake_word.capitalize()
-        if PROMPT_STYLE == "wake_each":
-            self.prompt = tuple(f"{wake}, {p}." for p in phrases)
-        elif PROMPT_STYLE == "wake_alone":
-            self.prompt = (f"{wake}.", *(f"{wake}, {p}." for p in phrases), f"{wake}.")
-        else:
-            self.prompt = (f"{wake}.", *(f"{p.capitalize()}." for p in phrases))
+        # "Robot. Robot, keep moving. ... Robot.": the wake word alone at both ends keeps a
+        # lone "robot" from being continued with a prompt command (docs/speech.md, where the
+        # other prompts tried are measured).
+        self.prompt = (f"{wake}.", *(f"{wake}, {p}." for p in phrases), f"{wake}.")
         self._prefix = self.model.prompt_tokens(self.prompt)
         # Room for the longest command with "okay robot, ... please" and its full stop: a
         # longer text is no command, and every decoding step costs time.
@@ -118,6 +113,7 @@ class WhisperRecognizer:
         self._peak_db = -math.inf
         self._floor_db = math.inf  # quietest 100 ms so far
         self._cached: tuple[float, WhisperResult] | None = None  # (CPU ms, result)
+        self._partial: list[str] | None = None  # the cached decoding read as a partial
         self._speculative = 0
 
     def start(self) -> None:
@@ -137,6 +133,7 @@ class WhisperRecognizer:
             self._floor_db = min(self._floor_db, float(np.mean(self._levels_db[-n:])))
         if self._cached is not None and level > self._quiet_below_db():
             self._cached = None  # speech again after the pause: the decoding is stale
+            self._partial = None
 
     def _quiet_below_db(self) -> float:
         return max(self._peak_db - PAUSE_DROP_DB, self._floor_db + PAUSE_OVER_FLOOR_DB)
@@ -160,18 +157,22 @@ class WhisperRecognizer:
         return result
 
     def _words(self, result: WhisperResult, final: bool = True) -> tuple[Word, ...]:
+        """The transcript a decoding stands for; refusals are logged at the end (``final``),
+        not for the partial."""
         if not result.text:
-            if result.raw_text:
+            if result.raw_text and final:
                 log.info("speech: whisper wrote %r: a repetition, taken for a hallucination",
                          result.raw_text)
             return ()
         if result.no_speech_prob > NO_SPEECH_PROB and result.avg_logprob < NO_SPEECH_LOGPROB:
-            log.info("speech: whisper wrote %r but p(no speech)=%.2f: nothing",
-                     result.text, result.no_speech_prob)
+            if final:
+                log.info("speech: whisper wrote %r but p(no speech)=%.2f: nothing",
+                         result.text, result.no_speech_prob)
             return ()
         if result.avg_logprob < MIN_AVG_LOGPROB:
-            log.info("speech: whisper wrote %r, mean log p %.2f < %.2f: too unsure, refused",
-                     result.text, result.avg_logprob, MIN_AVG_LOGPROB)
+            if final:
+                log.info("speech: whisper wrote %r, mean log p %.2f < %.2f: too unsure, "
+                         "refused", result.text, result.avg_logprob, MIN_AVG_LOGPROB)
             return ()
         confidence = math.exp(min(result.avg_logprob, 0.0))
         words = [w if w in self._known else OTHER_TOKEN
@@ -184,9 +185,7 @@ class WhisperRecognizer:
                          "have p=%.3f (< %.3f): taken as the wake word alone", result.text,
                          support, floor)
             words = [w for w in words if w in self.wake_words][: len(self.wake_words)]
-        if EXACT_PHRASES:
-            words = self._exact(words)
-        return tuple(Word(w, confidence) for w in words)
+        return tuple(Word(w, confidence) for w in self._exact(words))
 
     def command_support(self, result: WhisperResult) -> float | None:
         """Mean probability of the command words' tokens with the prompt taken away, or None
@@ -216,11 +215,14 @@ class WhisperRecognizer:
         return [*words, OTHER_TOKEN]
 
     def partial(self) -> list[str]:
-        if self._cached is None:
-            if self._speculative >= MAX_SPECULATIVE or not self._in_pause():
-                return []
-            self._speculative += 1
-        return [w.text for w in self._words(self._decode(), final=False)]
+        """Asked on every pause frame: decoded and read once per pause, then cached."""
+        if self._partial is None:
+            if self._cached is None:
+                if self._speculative >= MAX_SPECULATIVE or not self._in_pause():
+                    return []
+                self._speculative += 1
+            self._partial = [w.text for w in self._words(self._decode(), final=False)]
+        return list(self._partial)
 
     def finish(self, trailing_pause_s: float = 0.0) -> Transcript:
         self.deferred_ms = self._cached[0] if self._cached is not None else 0.0
