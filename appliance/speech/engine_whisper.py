@@ -47,6 +47,12 @@ NO_SPEECH_LOGPROB = -1.0
 # their non-commands fired (before: 3 of 26, Whisper copying "Robot, stop moving." from the
 # prompt at -1.0..-1.2) and no clean command was lost.
 MIN_AVG_LOGPROB = -0.9
+# A stop word after the wake word: "stop" must be the command most reliably heard, and a
+# false stop ends in a controlled hold, so a stop is read among other words ("Robot, stop,
+# slow down.", "Robot, please stop in the end.") and at a lower floor. Chosen on the tune
+# voices (docs/speech.md): stop IER 23.1 % -> 15.4 %, no false activation added; at -1.3
+# a fan 10 dB "walk" became a stop.
+MIN_AVG_LOGPROB_STOP = -1.1
 # Command words' mean probability without the prompt (see command_support), at the end of an
 # utterance and for the partial hypothesis. The partial's is stricter: an unsupported command
 # there closes the utterance after the short hangover, before the command that follows
@@ -89,6 +95,7 @@ class WhisperRecognizer:
         self.wake_words = tuple(vocab.wake_word.split())
         self._skip_words = frozenset(self.wake_words) | frozenset(vocab.fillers)
         self._known = {w for p in vocab.phrases for w in p.split()} | self._skip_words
+        self._stop_words = frozenset(vocab.stop_words)
         phrases = vocab.prompt_phrases or vocab.phrases[-7:]
         wake = vocab.wake_word.capitalize()
         # "Robot. Robot, keep moving. ... Robot.": the wake word alone at both ends keeps a
@@ -169,14 +176,16 @@ class WhisperRecognizer:
                 log.info("speech: whisper wrote %r but p(no speech)=%.2f: nothing",
                          result.text, result.no_speech_prob)
             return ()
-        if result.avg_logprob < MIN_AVG_LOGPROB:
+        heard = collapse_wake_segments(normalize_words(result.text), self.wake_words)
+        stop = self._stop_after_wake(heard)
+        floor_logprob = MIN_AVG_LOGPROB_STOP if stop else MIN_AVG_LOGPROB
+        if result.avg_logprob < floor_logprob:
             if final:
                 log.info("speech: whisper wrote %r, mean log p %.2f < %.2f: too unsure, "
-                         "refused", result.text, result.avg_logprob, MIN_AVG_LOGPROB)
+                         "refused", result.text, result.avg_logprob, floor_logprob)
             return ()
         confidence = math.exp(min(result.avg_logprob, 0.0))
-        words = [w if w in self._known else OTHER_TOKEN
-                 for w in collapse_wake_segments(normalize_words(result.text), self.wake_words)]
+        words = [w if w in self._known else OTHER_TOKEN for w in heard]
         support = self.command_support(result)
         floor = MIN_UNPROMPTED_P if final else MIN_UNPROMPTED_P_PARTIAL
         if support is not None and support < floor:
@@ -185,6 +194,14 @@ class WhisperRecognizer:
                          "have p=%.3f (< %.3f): taken as the wake word alone", result.text,
                          support, floor)
             words = [w for w in words if w in self.wake_words][: len(self.wake_words)]
+        elif stop is not None:
+            at = self._last_wake(words) + len(self.wake_words)
+            said = " ".join(w for w in words[at:] if w not in self.vocab.fillers)
+            if said not in self._phrases:
+                if final:
+                    log.info("speech: whisper wrote %r: %r after the wake word, taken as stop "
+                             "(a stop is read among other words)", result.text, stop)
+                words = [*words[:at], stop]
         return tuple(Word(w, confidence) for w in self._exact(words))
 
     def command_support(self, result: WhisperResult) -> float | None:
@@ -199,14 +216,26 @@ class WhisperRecognizer:
                  and word not in self._skip_words]
         return float(np.mean(probs)) if probs else None
 
+    def _last_wake(self, words: list[str]) -> int:
+        n = len(self.wake_words)
+        return max((i for i in range(len(words) - n + 1)
+                    if tuple(words[i : i + n]) == self.wake_words), default=-1)
+
+    def _stop_after_wake(self, words: list[str]) -> str | None:
+        """The first stop word ("stop", "halt", "freeze") after the last wake word."""
+        at = self._last_wake(words)
+        if at < 0:
+            return None
+        return next((w for w in words[at + len(self.wake_words):] if w in self._stop_words),
+                    None)
+
     def _exact(self, words: list[str]) -> list[str]:
         """Words after the last wake word that are command words but no command phrase
         ("robot, hello there" written "robot slow there") get the garbage word: Whisper
         writes what it heard, so a text that is no phrase of the intents file is no command,
         and the NLU's tolerance of paraphrase is for grammar decoders' near-misses."""
         n = len(self.wake_words)
-        at = max((i for i in range(len(words) - n + 1)
-                  if tuple(words[i : i + n]) == self.wake_words), default=-1)
+        at = self._last_wake(words)
         if at < 0:
             return words
         after = [w for w in words[at + n :] if w not in self.vocab.fillers]

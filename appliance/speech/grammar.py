@@ -42,12 +42,15 @@ class CommandVocabulary:
     # The first phrase of each intent, in the file's order (the paper's list): what a
     # free-text recogniser is prompted with (engine_whisper).
     prompt_phrases: tuple[str, ...] = ()
+    # The stop intent's one-word phrases ("stop", "halt", "freeze"): each alone means stop,
+    # so a free-text recogniser can read them among other words (engine_whisper).
+    stop_words: tuple[str, ...] = ()
 
     @classmethod
     def from_intents(
         cls, intents: Mapping[str, Iterable[str]], wake_word: str,
         fillers: tuple[str, ...] = FILLER_WORDS, garbage: tuple[str, ...] = GARBAGE_WORDS,
-        max_words: int = 0,
+        max_words: int = 0, stop_intent: str = "stop",
     ) -> CommandVocabulary:
         """``max_words`` > 0 keeps only phrases that short for the decoder (the NLU still
         knows all of them): fewer, more distinct alternatives cost less and confuse less."""
@@ -56,7 +59,8 @@ class CommandVocabulary:
             raise ValueError("wake word is empty")
         phrases: set[str] = set()
         firsts: list[str] = []
-        for examples in intents.values():
+        stop_words: list[str] = []
+        for name, examples in intents.items():
             first = True
             for example in examples:
                 words = [w for w in normalize_words(example) if w not in fillers]
@@ -67,13 +71,15 @@ class CommandVocabulary:
                     phrases.add(" ".join(words))
                 if first and words and " ".join(words) not in firsts:
                     firsts.append(" ".join(words))
+                if name == stop_intent and len(words) == 1 and words[0] not in stop_words:
+                    stop_words.append(words[0])
                 first = False
         if not phrases:
             raise ValueError("the intents file has no command phrases")
         command_words = {w for p in phrases for w in p.split()} | set(wake.split())
         garbage_clean = tuple(w for w in garbage if w not in command_words and w not in fillers)
         ordered = tuple(sorted(phrases, key=lambda p: (-len(p.split()), p)))
-        return cls(wake, ordered, fillers, garbage_clean, tuple(firsts))
+        return cls(wake, ordered, fillers, garbage_clean, tuple(firsts), tuple(stop_words))
 
     @property
     def words(self) -> set[str]:

@@ -18,6 +18,7 @@ from appliance.speech.engine_whisper import (
     collapse_wake_segments,
 )
 from appliance.speech.grammar import CommandVocabulary
+from appliance.speech.nlu import default_dataset_path, load_dataset
 from appliance.speech.recognizer import EngineUnavailable
 from appliance.speech.whisper_features import N_MELS, log_mel, mel_filters
 from appliance.speech.whisper_int8 import convert
@@ -212,7 +213,7 @@ def test_words_that_are_no_command_become_the_gates_garbage_word():
 @pytest.mark.parametrize(("text", "refused"), [
     ("Robot, stand up please.", False),
     ("Okay robot, stop.", False),
-    ("Robot, stop up.", True),   # command words, but no command phrase
+    ("Robot, up stand.", True),  # command words, but no command phrase
     ("Robot.", False),           # the wake word alone arms the gate
 ])
 def test_command_words_that_are_no_command_phrase_are_refused(text, refused):
@@ -221,6 +222,33 @@ def test_command_words_that_are_no_command_phrase_are_refused(text, refused):
     _speak(rec, 50, 20)
     words = [w.text for w in rec.finish().words]
     assert (OTHER_TOKEN in words) is refused
+
+
+@pytest.mark.parametrize(("text", "logprob", "words"), [
+    ("Robot, stop, slow down.", -0.3, ["robot", "stop"]),     # stop among other words
+    ("Robot, please stop in the end.", -0.3, ["robot", "stop"]),
+    ("Robot, stop.", -1.0, ["robot", "stop"]),                # stop: a lower floor...
+    ("Robot, stand up.", -1.0, []),                           # ...than a motion
+    ("Robot, stand up and stop.", -0.3, ["robot", "stop"]),   # stop wins over a motion
+    ("Stop, robot, stand up.", -0.3, ["stop", "robot", "stand", "up"]),  # stop before the wake
+    ("Please stop.", -0.3, ["please", "stop"]),               # no wake word: the gate refuses
+])
+def test_a_stop_word_after_the_wake_word_is_read_as_stop(text, logprob, words):
+    """"Stop" must be the command most reliably heard, and a false one ends in a hold."""
+    rec = WhisperRecognizer(_vocab(), model=ScriptedModel(  # type: ignore[arg-type]
+        WhisperResult(text, "", logprob, 0.01)))
+    _speak(rec, 50, 20)
+    assert [w.text for w in rec.finish().words] == words
+
+
+def test_the_stop_words_are_the_stop_intents_one_word_phrases():
+    vocab = CommandVocabulary.from_intents(
+        {"stop": ["stop moving", "halt", "robot, freeze", "stop right there"],
+         "walk": ["walk"]}, "robot")
+    assert vocab.stop_words == ("halt", "freeze")
+    shipped = CommandVocabulary.from_intents(load_dataset(default_dataset_path()).intents,
+                                             "robot")
+    assert shipped.stop_words == ("stop", "halt", "freeze")
 
 
 def test_command_words_the_audio_does_not_support_leave_the_wake_word_alone(monkeypatch):
