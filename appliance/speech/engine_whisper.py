@@ -28,6 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
+from appliance.speech.capture import FRAME_DURATION_S
 from appliance.speech.grammar import CommandVocabulary, normalize_words
 from appliance.speech.recognizer import EngineUnavailable, Transcript, Word
 from appliance.speech.whisper_model import WhisperModel, WhisperResult, WhisperUnavailable
@@ -109,8 +110,11 @@ class WhisperRecognizer:
         self._max_tokens = longest + 1
         self._max_frames = int(MAX_UTTERANCE_S * 100)
         self.last_result: WhisperResult | None = None  # not "last": that is a class score
-        # CPU ms of the decoding ``finish`` reused from a pause: the real-time stream waited
-        # for it after the speech ended, so the pipeline adds it to the latency.
+        # CPU ms of the decoding ``finish`` reused from a pause that the real-time stream was
+        # still waiting for when the endpointer closed the utterance: the pipeline adds it to
+        # the latency. A decoding that started k frames before the close had k * 10 ms of
+        # the stream to run in (the voice process decodes while frames queue up), so only its
+        # CPU time beyond that is waited for.
         self.deferred_ms = 0.0
         self.reset()
 
@@ -119,7 +123,8 @@ class WhisperRecognizer:
         self._levels_db: list[float] = []
         self._peak_db = -math.inf
         self._floor_db = math.inf  # quietest 100 ms so far
-        self._cached: tuple[float, WhisperResult] | None = None  # (CPU ms, result)
+        # (CPU ms, frames fed when it started, result)
+        self._cached: tuple[float, int, WhisperResult] | None = None
         self._partial: list[str] | None = None  # the cached decoding read as a partial
         self._speculative = 0
 
@@ -152,7 +157,7 @@ class WhisperRecognizer:
 
     def _decode(self) -> WhisperResult:
         if self._cached is not None:
-            return self._cached[1]
+            return self._cached[2]
         t0 = time.process_time()
         audio = np.concatenate(self._frames) if self._frames else np.zeros(0, np.float32)
         if audio.size < 4 * FRAME_SAMPLES:
@@ -160,7 +165,7 @@ class WhisperRecognizer:
         else:
             result = self.model.transcribe(audio, self._prefix, self._max_tokens,
                                            self._skip_words)
-        self._cached = ((time.process_time() - t0) * 1000.0, result)
+        self._cached = ((time.process_time() - t0) * 1000.0, len(self._frames), result)
         return result
 
     def _words(self, result: WhisperResult, final: bool = True) -> tuple[Word, ...]:
@@ -254,7 +259,11 @@ class WhisperRecognizer:
         return list(self._partial)
 
     def finish(self, trailing_pause_s: float = 0.0) -> Transcript:
-        self.deferred_ms = self._cached[0] if self._cached is not None else 0.0
+        self.deferred_ms = 0.0
+        if self._cached is not None:
+            cpu_ms, fed, _ = self._cached
+            lead_ms = (len(self._frames) - fed) * FRAME_DURATION_S * 1000.0
+            self.deferred_ms = max(0.0, cpu_ms - lead_ms)
         result = self._decode()
         self.last_result = result
         words = self._words(result)

@@ -302,14 +302,35 @@ def test_the_partial_is_decoded_once_per_pause_and_reused_at_the_end():
     assert rec.partial() == ["robot", "stop"]
     rec.finish()
     assert model.calls == 1
-    # The stream waited for that decoding after the speech: the pipeline adds it to latency.
-    assert rec.deferred_ms >= 25.0
+    # It started 50 ms before the end: its 30 ms ran while the stream went on.
+    assert rec.deferred_ms == 0.0
     _speak(rec, 50, 20)  # speech after a pause makes the decoding stale
     rec.partial()
     rec.feed(np.full(160, 8000, np.int16))
     rec.finish()
     assert model.calls == 3
     assert rec.deferred_ms == 0.0  # decoded in finish itself: already in finalisation
+
+
+def test_a_decoding_the_stream_outlasted_is_not_waited_for():
+    """A pause decoding that started k frames before the end had k * 10 ms of the stream to
+    run in: only CPU time beyond that delays the event."""
+    model = ScriptedModel(WhisperResult("Robot, stop.", "", -0.1, 0.0))
+    model.busy_s = 0.05
+    rec = WhisperRecognizer(_vocab(), model=model)  # type: ignore[arg-type]
+    _speak(rec, 50, 10)
+    assert rec.partial() == ["robot", "stop"]
+    for _ in range(4):  # 40 ms more of the pause before the endpointer closes
+        rec.feed(np.full(160, 10, np.int16))
+    rec.finish()
+    assert model.calls == 1
+    assert 5.0 <= rec.deferred_ms <= model.busy_s * 1000.0 - 40.0 + 5.0
+    _speak(rec, 50, 10)
+    rec.partial()
+    for _ in range(10):  # 100 ms: the 50 ms decoding ran entirely while the stream went on
+        rec.feed(np.full(160, 10, np.int16))
+    rec.finish()
+    assert rec.deferred_ms == 0.0
 
 
 # The real model inside the real pipeline.
