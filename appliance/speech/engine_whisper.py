@@ -13,9 +13,9 @@ It is not streaming: Whisper needs the whole utterance. To keep the endpointer's
 hangover (which needs a partial hypothesis), the engine decodes once as soon as the last
 ``PAUSE_S`` of the utterance is ``PAUSE_DROP_DB`` below its loudest frame, caches the result
 as the partial, and ``finish`` reuses it when no loud frame came after it (at most
-``MAX_SPECULATIVE`` such decodings per utterance, then only ``finish`` decodes). Confidence of every
-word is exp(mean token log probability), so the gate's ``min_word_confidence`` refuses an
-unsure decoding.
+``MAX_SPECULATIVE`` such decodings per utterance, then only ``finish`` decodes). Confidence of
+every word is exp(mean token log probability), so the gate's ``min_word_confidence`` refuses
+an unsure decoding.
 """
 
 from __future__ import annotations
@@ -39,7 +39,11 @@ FRAME_SAMPLES = 160
 PAUSE_S = 0.1
 PAUSE_DROP_DB = 15.0  # a pause: this far below the loudest frame...
 PAUSE_OVER_FLOOR_DB = 6.0  # ...or this close to the quietest 100 ms (speech in noise)
-MAX_SPECULATIVE = 2  # decodings at pauses per utterance: babble has a "pause" every syllable
+# Decodings at pauses per utterance (babble has a "pause" every syllable). With 2, "robot,
+# please keep moving" spent both at "Robot." and "Robot, please keep." and waited the long
+# hangover for the decoding at the end: on the tune voices 2 / 4 / 6 / 8 gave clean p95
+# 538 / 365 / 370 / 364 ms and all commands 25.4 / 24.0 / 24.0 / 24.0 % IER at the same RTF.
+MAX_SPECULATIVE = 4
 MAX_UTTERANCE_S = 8.0  # the endpointer caps utterances well below; a bound on memory
 # Whisper's own "no speech" rule: both a likely silence and an unsure text.
 NO_SPEECH_PROB = 0.6
