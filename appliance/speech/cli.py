@@ -198,14 +198,18 @@ def cmd_eval_speech(args: argparse.Namespace) -> int:
     if args.plot:
         points = det_points(trials)
         if not points:
-            print(f"no DET plot: engine {pipeline.engine} records no class scores")
+            print(f"no DET plot: engine {pipeline.engine} scored no command and no "
+                  "non-command in these files")
         else:
             m = total.metrics()
             plot_det(points, args.plot, f"{pipeline.engine}: {Path(args.manifest).parent.name}"
                      f" ({len(rows)} files)",
                      {"far": float(m["false_activation_rate"] or 0.0),
                       "frr": float(m["ier"] or 0.0)})
-            print(f"wrote {args.plot}")
+            scored = ("" if hasattr(pipeline.recognizer, "last") else
+                      " (from the fired events' confidence: thresholds above the engine's "
+                      "own floors only)")
+            print(f"wrote {args.plot}{scored}")
     if args.errors:
         for t in trials:
             wrong = t.false_activation if t.row.intent is None else t.intent_error

@@ -5,6 +5,10 @@ played where it would have been (after each decision) and leaks into the microph
 through a simulated headset path (appliance.feedback.echo_path); every file is then followed
 by ``pad_s`` of its own background, so a prompt started near its end is heard in full.
 ``pad_s`` without ``prompts`` gives the baseline on the same audio.
+
+Every trial records class scores for the DET plot (``eval-speech --plot``): the embedding
+engine's class and probability per utterance, or, for the engines that have no class scores,
+each fired event's intent and confidence.
 """
 
 from __future__ import annotations
@@ -58,6 +62,13 @@ class FileEvaluator:
             last = getattr(self.pipeline.recognizer, "last", None)
             if last is not None:  # the embedding engine's class and probability
                 scores.append((last.label, last.probability))
+            elif event.intent is not None:
+                # Engines without class scores (whisper, pocketsphinx, vosk): what fired, at
+                # the event's confidence. A DET over these covers thresholds above the
+                # engine's own floors only: what the engine refused has no score here.
+                scores.append((f"wake:{event.intent}", event.confidence))
+        if not scores and not hasattr(self.pipeline.recognizer, "last"):
+            scores.append(("none", 0.0))  # scored, and nothing fired: counts at every threshold
         stats = self.pipeline.stats()
         fired = [e.intent for e in events if e.intent is not None]
         latency = None
