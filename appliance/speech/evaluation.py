@@ -261,7 +261,7 @@ def plot_det(points: list[tuple[float, float, float]], path: str | Path, title: 
             ax.annotate(f"{th:.1f}", (max(a, 1e-4) * 100, max(r, 1e-4) * 100), fontsize=7)
     if operating:
         ax.plot([max(operating["far"], 1e-4) * 100], [max(operating["frr"], 1e-4) * 100],
-                "o", color="tab:red", label="as configured (per-intent thresholds)")
+                "o", color="tab:red", label="as configured")
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlabel("false accepts: non-command files firing a command (%)")
