@@ -55,7 +55,7 @@ MIN_AVG_LOGPROB = -0.9
 # A stop word after the wake word: "stop" must be the command most reliably heard, and a
 # false stop ends in a controlled hold, so a stop is read among other words ("Robot, stop,
 # slow down.", "Robot, please stop in the end.") and at a lower floor. Chosen on the tune
-# voices (docs/speech.md): stop IER 23.1 % -> 15.4 %, no false activation added; at -1.3
+# voices (docs/speech.md): stop IER 23.1 % -> 14.1 %, no false activation added; at -1.3
 # a fan 10 dB "walk" became a stop.
 MIN_AVG_LOGPROB_STOP = -1.1
 # Command words' mean probability without the prompt (see command_support), at the end of an
