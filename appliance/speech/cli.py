@@ -206,7 +206,7 @@ def cmd_eval_speech(args: argparse.Namespace) -> int:
                      f" ({len(rows)} files)",
                      {"far": float(m["false_activation_rate"] or 0.0),
                       "frr": float(m["ier"] or 0.0)})
-            scored = ("" if hasattr(pipeline.recognizer, "last") else
+            scored = ("" if evaluator.scores_classes else
                       " (from the fired events' confidence: thresholds above the engine's "
                       "own floors only)")
             print(f"wrote {args.plot}{scored}")

@@ -186,7 +186,10 @@ class WhisperRecognizer:
                          result.text, result.no_speech_prob)
             return ()
         heard = collapse_wake_segments(normalize_words(result.text), self.wake_words)
-        stop = self._stop_after_wake(heard)
+        # After the last wake word: the command the gate will see, and a stop word in it.
+        after_wake = self._last_wake(heard) + len(self.wake_words)
+        stop = None if after_wake < len(self.wake_words) else next(
+            (w for w in heard[after_wake:] if w in self._stop_words), None)
         floor_logprob = MIN_AVG_LOGPROB_STOP if stop else MIN_AVG_LOGPROB
         if result.avg_logprob < floor_logprob:
             if final:
@@ -204,13 +207,12 @@ class WhisperRecognizer:
                          support, floor)
             words = [w for w in words if w in self.wake_words][: len(self.wake_words)]
         elif stop is not None:
-            at = self._last_wake(words) + len(self.wake_words)
-            said = " ".join(w for w in words[at:] if w not in self.vocab.fillers)
+            said = " ".join(w for w in words[after_wake:] if w not in self.vocab.fillers)
             if said not in self._phrases:
                 if final:
                     log.info("speech: whisper wrote %r: %r after the wake word, taken as stop "
                              "(a stop is read among other words)", result.text, stop)
-                words = [*words[:at], stop]
+                words = [*words[:after_wake], stop]
         return tuple(Word(w, confidence) for w in self._exact(words))
 
     def command_support(self, result: WhisperResult) -> float | None:
@@ -226,17 +228,11 @@ class WhisperRecognizer:
         return float(np.mean(probs)) if probs else None
 
     def _last_wake(self, words: list[str]) -> int:
+        """Index of the last wake word ("robot ... robot stop": the gate takes that one), -1
+        when there is none."""
         n = len(self.wake_words)
         return max((i for i in range(len(words) - n + 1)
                     if tuple(words[i : i + n]) == self.wake_words), default=-1)
-
-    def _stop_after_wake(self, words: list[str]) -> str | None:
-        """The first stop word ("stop", "halt", "freeze") after the last wake word."""
-        at = self._last_wake(words)
-        if at < 0:
-            return None
-        return next((w for w in words[at + len(self.wake_words):] if w in self._stop_words),
-                    None)
 
     def _exact(self, words: list[str]) -> list[str]:
         """Words after the last wake word that are command words but no command phrase

@@ -31,6 +31,12 @@ class FileEvaluator:
         self.pad_s = pad_s
         self.played: list[str] = []  # outcomes played, over all files
 
+    @property
+    def scores_classes(self) -> bool:
+        """The engine scores every utterance's class (embedding, fusion: ``last``); the
+        others are scored by what fired."""
+        return hasattr(self.pipeline.recognizer, "last")
+
     def run(self, row: ManifestRow) -> TrialResult:
         samples = read_wav(row.wav)
         self.pipeline.reset()
@@ -67,7 +73,7 @@ class FileEvaluator:
                 # the event's confidence. A DET over these covers thresholds above the
                 # engine's own floors only: what the engine refused has no score here.
                 scores.append((f"wake:{event.intent}", event.confidence))
-        if not scores and not hasattr(self.pipeline.recognizer, "last"):
+        if not scores and not self.scores_classes:
             scores.append(("none", 0.0))  # scored, and nothing fired: counts at every threshold
         stats = self.pipeline.stats()
         fired = [e.intent for e in events if e.intent is not None]
