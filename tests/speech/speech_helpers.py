@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -14,7 +16,20 @@ def events_for(pipeline, samples):
     return list(pipeline.process(split_frames(np.asarray(samples, dtype=np.int16))))
 
 
-DEMO_DIR = Path(__file__).resolve().parents[2] / "appliance" / "speech" / "data" / "demo"
+ROOT = Path(__file__).resolve().parents[2]
+DEMO_DIR = ROOT / "appliance" / "speech" / "data" / "demo"
+
+
+def voice_process_stderr(config: Path, tmp_path: Path) -> str:
+    """Start the real voice process with ``config`` on a shipped recording; it must stay down
+    (non-zero exit) without a traceback. Returns its stderr for the caller's message check."""
+    r = subprocess.run([sys.executable, "-m", "appliance.cli", "voice", "--config", str(config),
+                        "--socket", str(tmp_path / "s.sock"), "--wav",
+                        str(DEMO_DIR / "06_stop.wav")],
+                       capture_output=True, text=True, cwd=ROOT, timeout=120)
+    assert r.returncode != 0
+    assert "Traceback" not in r.stderr
+    return r.stderr
 
 #: The shipped recordings and the intent each says ("robot sit down", ...).
 DEMO_INTENTS = {

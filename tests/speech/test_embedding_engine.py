@@ -5,9 +5,6 @@ on real WAV audio: the shipped recordings and eSpeak NG speech of a voice traini
 from __future__ import annotations
 
 import logging
-import subprocess
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -15,9 +12,7 @@ import pytest
 from appliance.speech.capture import read_wav, split_frames
 from appliance.speech.engine_embedding import OTHER_TOKEN, EmbeddingRecognizer
 from appliance.speech.recognizer import EngineUnavailable
-from tests.speech.speech_helpers import DEMO_DIR, DEMO_INTENTS
-
-ROOT = Path(__file__).resolve().parents[2]
+from tests.speech.speech_helpers import DEMO_DIR, DEMO_INTENTS, ROOT, voice_process_stderr
 
 
 def events(pipeline, samples: np.ndarray):
@@ -103,13 +98,7 @@ def test_a_missing_model_keeps_the_voice_process_down_without_a_traceback(tmp_pa
     cfg.write_text(shipped.replace(
         'engine = "whisper"',
         f'engine = "embedding"\ncommand_model_dir = "{tmp_path / "nomodel"}"', 1))
-    r = subprocess.run([sys.executable, "-m", "appliance.cli", "voice", "--config", str(cfg),
-                        "--socket", str(tmp_path / "s.sock"), "--wav",
-                        str(DEMO_DIR / "06_stop.wav")],
-                       capture_output=True, text=True, cwd=ROOT, timeout=120)
-    assert r.returncode != 0
-    assert "command model manifest missing" in r.stderr
-    assert "Traceback" not in r.stderr
+    assert "command model manifest missing" in voice_process_stderr(cfg, tmp_path)
 
 
 def test_a_command_needs_the_wake_word_verifier_too(embedding_pipeline, caplog):

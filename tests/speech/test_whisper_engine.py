@@ -33,7 +33,7 @@ from appliance.speech.whisper_model import (
     float_model_dir,
     verify_model_dir,
 )
-from tests.speech.speech_helpers import DEMO_DIR, DEMO_INTENTS
+from tests.speech.speech_helpers import DEMO_DIR, DEMO_INTENTS, ROOT, voice_process_stderr
 
 
 def test_features_have_whispers_frame_rate_and_an_even_count():
@@ -137,22 +137,12 @@ def test_a_corrupt_model_file_is_one_clear_error(tmp_path, broken):
 
 
 def test_a_corrupt_model_keeps_the_voice_process_down_without_a_traceback(tmp_path):
-    import subprocess
-    import sys
-
-    root = Path(__file__).resolve().parents[2]
     (tmp_path / "model").mkdir()
     folder = _model_copy(tmp_path / "model", "tokenizer.json")
-    shipped = (root / "config" / "exovoice.toml").read_text()
+    shipped = (ROOT / "config" / "exovoice.toml").read_text()
     cfg = tmp_path / "exovoice.toml"
     cfg.write_text(shipped.replace('[speech]', f'[speech]\nwhisper_model_dir = "{folder}"', 1))
-    r = subprocess.run([sys.executable, "-m", "appliance.cli", "voice", "--config", str(cfg),
-                        "--socket", str(tmp_path / "s.sock"), "--wav",
-                        str(DEMO_DIR / "06_stop.wav")],
-                       capture_output=True, text=True, cwd=root, timeout=120)
-    assert r.returncode != 0
-    assert "does not match its pinned sha256" in r.stderr
-    assert "Traceback" not in r.stderr
+    assert "does not match its pinned sha256" in voice_process_stderr(cfg, tmp_path)
 
 
 def test_a_missing_model_file_is_one_clear_error(tmp_path):
