@@ -1,16 +1,19 @@
 """Per-wearer enrollment: for every held-out voice, enroll from synthetic takes made
 separately from the test files, then score the voice's own evaluation files before and after.
 
-    python benchmarks/wearer_enrollment.py [--evalset out/speech_evalset/heldout]
-                                           [--voices flite-slt,...] [--takes-dir out/enroll_takes]
+    python benchmarks/wearer_enrollment.py [--split heldout|tune] [--voices flite-slt,...]
+                                           [--engines whisper,whisper+profile,...]
+                                           [--takes-dir out/enroll_takes]
 
-Per voice: the generic engines (PocketSphinx, the shipped default; the embedding engine) and
-the profile, IER clean / fan 5 dB / all commands, false activations without the wake word and
-of "robot + non-command"; the enrollment's own numbers (takes refused, flagged, the wearer's
-time the session would take with its fixed windows, adaptation CPU time), and the voice
-process's memory with and without the profile (a fresh child process each).
-Takes: ``appliance.speech.enrollment_synth`` with seed 100 + the voice's index (the eval set
-uses seed 7, the voice's own rate and pitch and other noises).
+Per voice and engine (default: the default engine, whisper, without and with the wearer's
+templates; also pocketsphinx, embedding, profile = the embedding engine with its adapted
+model, fusion+profile): IER clean / fan 5 dB / all commands, false activations without the
+wake word and of "robot + non-command"; the enrollment's own numbers (takes refused, flagged,
+the wearer's time the session would take with its fixed windows, adaptation CPU time), and
+the voice process's memory with and without the profile (a fresh child process each).
+Takes: ``appliance.speech.enrollment_synth`` with seed 100 + the voice's index for the
+held-out voices, 200 + the index for the tune voices (the eval set uses seed 7, the voice's
+own rate and pitch and other noises).
 """
 
 from __future__ import annotations
@@ -29,16 +32,24 @@ from machine_info import describe_machine
 from appliance.speech.enrollment import FolderTakes, enrollment_script, run_session
 from appliance.speech.enrollment_headset import WINDOW_S, enrollment_phrases
 from appliance.speech.enrollment_synth import parse_voice, write_synthetic_takes
-from appliance.speech.evalset import HELDOUT_VOICES
+from appliance.speech.evalset import HELDOUT_VOICES, TUNE_VOICES
 from appliance.speech.evaluation import evaluate, read_manifest
 from appliance.speech.evaluation_runner import FileEvaluator
 from appliance.speech.pipeline import SpeechPipeline
 from appliance.speech.wearer_cli import generic_judge
-from appliance.speech.wearer_enroll import adapt_session, write_into
+from appliance.speech.wearer_enroll import adapt_session, whisper_templates, write_into
 from appliance.speech.wearer_profile import write_profile
 
 NEAR_MISS = "distractor_after_wake"
 NO_WAKE = "distractor_speech"
+ENGINES = {
+    "pocketsphinx": {"engine": "pocketsphinx", "wearer": ""},
+    "embedding": {"engine": "embedding", "wearer": ""},
+    "profile": {"engine": "embedding", "strict_wearer": True},
+    "fusion+profile": {"engine": "fusion", "strict_wearer": True},
+    "whisper": {"engine": "whisper", "wearer": ""},
+    "whisper+profile": {"engine": "whisper", "strict_wearer": True},
+}
 
 
 def session_seconds(takes: int, prompts_dir: Path | None) -> float:
@@ -84,12 +95,12 @@ def score(pipeline: SpeechPipeline, rows: list) -> dict:
             "fa_nonspeech": fa("distractor_nonspeech")}
 
 
-def rss_mb(wearer: str, profiles_dir: Path, wav: Path) -> float:
+def rss_mb(wearer: str, profiles_dir: Path, wav: Path, engine: str) -> float:
     # VmHWM, not ru_maxrss: ru_maxrss survives exec, so a child of this (large) process
     # reported this process's peak (183-203 MB) instead of its own.
     code = ("import sys;from appliance.speech.pipeline import SpeechPipeline;"
             "from appliance.speech.capture import WavFileSource;"
-            f"p=SpeechPipeline.from_config(None, engine='embedding', wearer={wearer!r});"
+            f"p=SpeechPipeline.from_config(None, engine={engine!r}, wearer={wearer!r});"
             f"list(p.process(WavFileSource({str(wav)!r}).frames()));"
             "print([int(x.split()[1]) / 1024 for x in open('/proc/self/status') "
             "if x.startswith('VmHWM')][0])")
@@ -104,13 +115,26 @@ def rss_mb(wearer: str, profiles_dir: Path, wav: Path) -> float:
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--evalset", type=Path, default=Path("out/speech_evalset/heldout"))
-    ap.add_argument("--takes-dir", type=Path, default=Path("out/enroll_takes"))
+    ap.add_argument("--split", choices=("heldout", "tune"), default="heldout")
+    ap.add_argument("--evalset", type=Path, default=None,
+                    help="default: out/speech_evalset/SPLIT")
+    ap.add_argument("--takes-dir", type=Path, default=None, help="default: out/enroll_takes"
+                    " (held-out voices), out/enroll_takes_tune (tune voices)")
+    ap.add_argument("--engines", default="whisper,whisper+profile",
+                    help="comma-separated, of: " + ", ".join(ENGINES))
     ap.add_argument("--voices", default="", help="comma-separated voice labels (default all)")
     ap.add_argument("--json", type=Path, default=None, help="write the results here too")
     args = ap.parse_args()
     print(describe_machine())
-    manifest = args.evalset / "manifest.csv"
+    engines = [e for e in args.engines.split(",") if e]
+    if unknown := [e for e in engines if e not in ENGINES]:
+        print(f"unknown engines {unknown}: choose from {', '.join(ENGINES)}", file=sys.stderr)
+        return 2
+    voices, seed = (HELDOUT_VOICES, 100) if args.split == "heldout" else (TUNE_VOICES, 200)
+    evalset = args.evalset or Path("out/speech_evalset") / args.split
+    takes_root = args.takes_dir or Path(
+        "out/enroll_takes" if args.split == "heldout" else "out/enroll_takes_tune")
+    manifest = evalset / "manifest.csv"
     if not manifest.is_file():
         print(f"no evaluation set at {manifest}: make speech-evalset", file=sys.stderr)
         return 2
@@ -124,43 +148,47 @@ def main() -> int:
         profiles = Path(tmp_name) / "wearers"
         cfg_path = Path(tmp_name) / "exovoice.toml"
         cfg_path.write_text(f"[speech]\nprofiles_dir = \"{profiles}\"\n")
-        for i, v in enumerate(HELDOUT_VOICES):
+        # The default engine makes the templates (whisper), as exovoice enroll does.
+        template_maker = SpeechPipeline.from_config(cfg_path, engine="whisper", wearer="") \
+            if any(e.startswith("whisper") for e in engines) else None
+        for i, v in enumerate(voices):
             label = f"{v.engine}-{v.name}"
             voice_rows = [r for r in rows if r.voice == v.label]
             if (wanted and label not in wanted) or not voice_rows:
                 continue
-            takes = args.takes_dir / label
+            takes = takes_root / label
             if not (takes / "manifest.csv").is_file():
-                write_synthetic_takes(parse_voice(f"{v.engine}:{v.name}"), takes, seed=100 + i)
+                write_synthetic_takes(parse_voice(f"{v.engine}:{v.name}"), takes, seed=seed + i)
             steps = enrollment_script(3)
             session = run_session(steps, FolderTakes(takes, steps), [], heard=judge)
             t0 = time.process_time()
             adapted, report, _ = adapt_session(session, f"w{i}")
             cpu_s = time.process_time() - t0
-            write_profile(profiles, f"w{i}", lambda f, s=session, a=adapted, r=report:
-                          write_into(f, s, a, r))
+            t0 = time.process_time()
+            templates = whisper_templates(template_maker, session) if template_maker else None
+            templates_cpu_s = time.process_time() - t0
+            write_profile(profiles, f"w{i}", lambda f, s=session, a=adapted, r=report,
+                          t=templates: write_into(f, s, a, r, t))
             res = {"enroll": {"refused": len(session.refused), "missing": session.missing,
                               "flagged": report["flagged"], "adapt_cpu_s": round(cpu_s, 1),
+                              "templates_cpu_s": round(templates_cpu_s, 1),
                               "held_back_generic": {k: report["held_back_generic"][k] for k in
                                                     ("correct", "commands", "fired",
                                                      "negatives")},
                               "held_back_adapted": {k: report["held_back_adapted"][k] for k in
                                                     ("correct", "commands", "fired",
                                                      "negatives")}}}
-            for name, kwargs in (("pocketsphinx", {"engine": "pocketsphinx", "wearer": ""}),
-                                 ("embedding", {"engine": "embedding", "wearer": ""}),
-                                 ("profile", {"wearer": f"w{i}", "strict_wearer": True}),
-                                 ("fusion+profile", {"engine": "fusion", "wearer": f"w{i}",
-                                                     "strict_wearer": True})):
+            for name in engines:
+                kwargs = {"wearer": f"w{i}", **ENGINES[name]}
                 pipe = SpeechPipeline.from_config(cfg_path, **kwargs)  # type: ignore[arg-type]
                 res[name] = score(pipe, voice_rows)
             results[label] = res
             print(f"\n{label} ({len(voice_rows)} files): enrollment refused "
                   f"{len(session.refused)} attempts, flagged {report['flagged']}, adaptation "
-                  f"{cpu_s:.1f} s CPU")
+                  f"{cpu_s:.1f} s CPU, Whisper templates {templates_cpu_s:.1f} s CPU")
             print(f"  {'':13s} {'IER clean':>14s} {'IER fan 5 dB':>14s} {'IER all':>8s} "
                   f"{'FA no wake':>10s} {'FA robot+other':>14s}")
-            for name in ("pocketsphinx", "embedding", "profile", "fusion+profile"):
+            for name in engines:
                 r = res[name]
                 print(f"  {name:14s} {r['clean']:>14s} {r['fan5']:>14s} {r['all']:>8s} "
                       f"{r['fa_no_wake']:>10s} {r['fa_near_miss']:>14s}")
@@ -168,9 +196,10 @@ def main() -> int:
         if results:
             wav = Path(voice_rows[0].wav)
             first = sorted(p.name for p in profiles.iterdir() if not p.name.startswith("."))[0]
-            generic_mb = rss_mb("", profiles, wav)
-            profile_mb = rss_mb(first, profiles, wav)
-            print(f"\nvoice process peak RSS (embedding engine, one file): generic "
+            engine = "whisper" if template_maker else "embedding"
+            generic_mb = rss_mb("", profiles, wav, engine)
+            profile_mb = rss_mb(first, profiles, wav, engine)
+            print(f"\nvoice process peak RSS ({engine} engine, one file): generic "
                   f"{generic_mb:.0f} MB, with a profile {profile_mb:.0f} MB "
                   f"(+{profile_mb - generic_mb:.0f} MB)")
     if args.json:

@@ -31,6 +31,7 @@ import numpy as np
 from appliance.speech.capture import FRAME_DURATION_S
 from appliance.speech.grammar import CommandVocabulary, normalize_words
 from appliance.speech.recognizer import EngineUnavailable, Transcript, Word
+from appliance.speech.wearer_templates import WearerTemplates
 from appliance.speech.whisper_model import WhisperModel, WhisperResult, WhisperUnavailable
 
 log = logging.getLogger(__name__)
@@ -66,6 +67,12 @@ MIN_AVG_LOGPROB_STOP = -1.1
 # 43 / 29 / 36 %, no false activation in any.
 MIN_UNPROMPTED_P = 0.005
 MIN_UNPROMPTED_P_PARTIAL = 0.05
+# A wearer's templates rescue an utterance without a command only when Whisper was unsure of
+# what it wrote: a text at a mean log p above this is what was said ("robot, what time is
+# it?" at -0.1), however close it sounds to a take. Chosen on the tune voices
+# (docs/wearers.md): at -0.3 "robot, slowly does it." (-0.32..-0.34) became slow_down
+# for two voices; at -0.4 none did, -0.5 keeps a margin from them.
+RESCUE_MAX_LOGPROB = -0.5
 
 
 def collapse_wake_segments(words: list[str], wake: tuple[str, ...]) -> list[str]:
@@ -90,12 +97,18 @@ class WhisperRecognizer:
     prefers_raw_audio = True
 
     def __init__(self, vocab: CommandVocabulary, model_dir: Path | None = None,
-                 *, model: WhisperModel | None = None) -> None:
+                 *, model: WhisperModel | None = None,
+                 templates: WearerTemplates | None = None) -> None:
         try:
             self.model = model if model is not None else WhisperModel(model_dir)
         except WhisperUnavailable as exc:
             raise EngineUnavailable(str(exc)) from None
+        if templates is not None and templates.weights_sha256 != self.model.weights_sha256:
+            raise EngineUnavailable("the wearer's templates were made with other Whisper "
+                                    "weights than the ones loaded")
         self.vocab = dataclasses.replace(vocab, garbage=(*vocab.garbage, OTHER_TOKEN))
+        #: The wearer's takes (a profile), the second opinion for what Whisper left unsure.
+        self.templates = templates
         self._phrases = set(vocab.phrases)
         self.wake_words = tuple(vocab.wake_word.split())
         self._skip_words = frozenset(self.wake_words) | frozenset(vocab.fillers)
@@ -248,6 +261,35 @@ class WhisperRecognizer:
             return words
         return [*words, OTHER_TOKEN]
 
+    def _has_command(self, words: tuple[Word, ...]) -> bool:
+        """A command phrase after the last wake word: the gate has something to act on."""
+        texts = [w.text for w in words]
+        at = self._last_wake(texts)
+        after = [w for w in texts[at + len(self.wake_words):] if w not in self.vocab.fillers]
+        return at >= 0 and " ".join(after) in self._phrases
+
+    def _rescue(self, result: WhisperResult, words: tuple[Word, ...]) -> tuple[Word, ...]:
+        """The wearer's nearest take, when Whisper was unsure and the take is clearly
+        nearer than every other command's and every negative (wearer_templates)."""
+        assert self.templates is not None
+        if result.encoded is None or (result.text and result.avg_logprob > RESCUE_MAX_LOGPROB):
+            return words
+        match = self.templates.match(result.encoded)
+        if match is None:
+            return words
+        how = (f"the wearer's take {match.phrase!r} is nearest (DTW {match.distance:.3f}, "
+               f"{match.margin:.3f} before another command, {match.negative_margin:.3f} "
+               "before a negative)")
+        if not match.accepted:
+            log.debug("speech: whisper wrote %r; %s: not clear enough, nothing", result.text,
+                      how)
+            return words
+        said = [w for w in normalize_words(match.phrase) if w not in self.wake_words]
+        log.info("speech: whisper wrote %r (mean log p %.2f), no command; %s: taken as %s",
+                 result.text, result.avg_logprob, how, match.intent)
+        confidence = max(0.0, 1.0 - match.distance)
+        return tuple(Word(w, confidence) for w in (*self.wake_words, *said))
+
     def partial(self) -> list[str]:
         """Asked on every pause frame: decoded and read once per pause, then cached."""
         if self._partial is None:
@@ -267,6 +309,8 @@ class WhisperRecognizer:
         result = self._decode()
         self.last_result = result
         words = self._words(result)
+        if self.templates is not None and not self._has_command(words):
+            words = self._rescue(result, words)
         if words and OTHER_TOKEN in (w.text for w in words):
             log.info("speech: whisper wrote %r (mean log p %.2f): words that are no command",
                      result.text, result.avg_logprob)

@@ -30,7 +30,7 @@ import time
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
@@ -45,6 +45,9 @@ from appliance.speech.noise_change import NoiseChangeDetector
 from appliance.speech.recognizer import EngineUnavailable, Recognizer, create_recognizer
 from appliance.speech.vad import NoiseFloorGate, frame_level_db
 from appliance.speech.wake_word import WakeWordGate
+
+if TYPE_CHECKING:
+    from appliance.speech.wearer_templates import WearerTemplates
 
 log = logging.getLogger(__name__)
 DENOISED, RAW = 0, 1  # rows of the frame pairs the endpointer carries
@@ -91,10 +94,14 @@ class PipelineStats:
         return self.processing_s / self.audio_s if self.frames_in else 0.0
 
 
-def _with_wearer(cfg: SpeechConfig, name: str, strict: bool) -> SpeechConfig:
+def _with_wearer(cfg: SpeechConfig, name: str, strict: bool
+                 ) -> tuple[SpeechConfig, Path | None]:
+    """The configuration a wearer's profile makes, and for the whisper engine the profile's
+    templates file (checked once the intents are known, ``_load_templates``)."""
     if not name:
-        return cfg.replace(wearer="")
+        return cfg.replace(wearer=""), None
     from appliance.speech.wearer_profile import ProfileError, load_profile
+    from appliance.speech.wearer_templates import TEMPLATES_FILE
 
     try:
         profile = load_profile(cfg.profiles_dir, name)
@@ -103,20 +110,44 @@ def _with_wearer(cfg: SpeechConfig, name: str, strict: bool) -> SpeechConfig:
             raise EngineUnavailable(str(exc)) from None
         log.warning("speech: wearer profile refused, the generic %s engine runs: %s",
                     cfg.engine, exc)
-        return cfg.replace(wearer="")
-    if cfg.engine == "whisper" and not strict:
-        # A profile adapts the embedding engine's command model. The whisper engine, generic,
-        # measured better than a profile in the embedding engine (docs/wearers.md), so the
-        # configured engine wins; ``eval-speech --wearer`` still measures the profile.
-        log.warning("speech: wearer %s's profile adapts the embedding engine; the configured "
-                    "whisper engine runs without it (docs/wearers.md)", name)
-        return cfg.replace(wearer="")
+        return cfg.replace(wearer=""), None
+    if cfg.engine == "whisper":
+        # Whisper itself is not retrained: the wearer's takes are its second opinion.
+        templates = profile.path / TEMPLATES_FILE
+        if templates.is_file():
+            return cfg.replace(wearer=name), templates
+        why = (f"wearer {name}'s profile ({profile.path.name}) has no Whisper templates (made "
+               "before they existed: enroll again)")
+        if strict:
+            raise EngineUnavailable(why)
+        log.warning("speech: %s; the generic whisper engine runs", why)
+        return cfg.replace(wearer=""), None
     # The profile's model runs in the embedding engine, or as the fusion engine's second
     # opinion when that is the configured engine.
     engine = "fusion" if cfg.engine == "fusion" else "embedding"
     log.info("speech: wearer %s's profile (%s) in use: %s engine with its adapted model",
              name, profile.path.name, engine)
-    return cfg.replace(engine=engine, command_model_dir=profile.model_dir, wearer=name)
+    return cfg.replace(engine=engine, command_model_dir=profile.model_dir, wearer=name), None
+
+
+def _load_templates(cfg: SpeechConfig, path: Path | None, intents: Iterable[str],
+                    strict: bool) -> tuple[SpeechConfig, WearerTemplates | None]:
+    if path is None:
+        return cfg, None
+    from appliance.speech.wearer_templates import TemplatesError, WearerTemplates
+    from appliance.speech.whisper_model import WhisperUnavailable, weights_sha256
+
+    try:
+        templates = WearerTemplates.load(path, weights_sha256(cfg.whisper_model_dir), intents)
+    except (TemplatesError, WhisperUnavailable) as exc:
+        why = f"wearer {cfg.wearer}'s profile refused: {exc}"
+        if strict:
+            raise EngineUnavailable(why) from None
+        log.warning("speech: %s; the generic whisper engine runs", why)
+        return cfg.replace(wearer=""), None
+    log.info("speech: wearer %s's profile in use: the whisper engine with %d of the wearer's "
+             "takes as templates", cfg.wearer, len(templates.labels))
+    return cfg, templates
 
 
 class SpeechPipeline:
@@ -146,7 +177,8 @@ class SpeechPipeline:
         """Build from ``[speech]`` of a config file (None: the shipped one), with overrides.
 
         ``wearer`` (default: ``[speech] wearer``, unless ``engine`` is given) selects a wearer
-        profile: its adapted model runs in the embedding engine. A profile that fails
+        profile: its adapted model runs in the embedding engine, or its templates in the
+        whisper engine. A profile that fails
         validation is logged and the generic configuration runs, unless ``strict_wearer``
         (evaluation), where it is an ``EngineUnavailable``."""
         from appliance.speech.nlu import load_dataset, load_intent_parser
@@ -164,7 +196,7 @@ class SpeechPipeline:
         # only when neither the engine nor the wearer is given.
         if wearer is None:
             wearer = "" if engine is not None else cfg.wearer
-        cfg = _with_wearer(cfg, wearer, strict_wearer)
+        cfg, templates_path = _with_wearer(cfg, wearer, strict_wearer)
         try:
             dataset = load_dataset(cfg.intents_path) if cfg.intents_path else None
             parser = load_intent_parser(engine=cfg.nlu_engine, dataset_path=cfg.intents_path,
@@ -179,10 +211,11 @@ class SpeechPipeline:
         max_words = 0 if cfg.engine == "whisper" else cfg.grammar_max_words
         vocab = CommandVocabulary.from_intents(dataset.intents, cfg.wake_word,
                                              max_words=max_words)
+        cfg, templates = _load_templates(cfg, templates_path, dataset.intents, strict_wearer)
         recognizer = create_recognizer(
             cfg.engine, vocab, models_dir=cfg.models_dir, vosk_model=cfg.vosk_model,
             pocketsphinx=cfg.pocketsphinx, command_model_dir=cfg.command_model_dir,
-            whisper_model_dir=cfg.whisper_model_dir,
+            whisper_model_dir=cfg.whisper_model_dir, whisper_templates=templates,
         )
         vocab = getattr(recognizer, "vocab", vocab)
         return cls(cfg, recognizer, vocab, parser)

@@ -9,11 +9,14 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Protocol
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
 from appliance.speech.grammar import CommandVocabulary
+
+if TYPE_CHECKING:
+    from appliance.speech.wearer_templates import WearerTemplates
 
 ENGINES: tuple[str, ...] = ("embedding", "pocketsphinx", "vosk", "fusion", "whisper")
 
@@ -70,7 +73,9 @@ def create_recognizer(
     engine: str, vocab: CommandVocabulary, *, models_dir: Path | None = None,
     vosk_model: str = "", pocketsphinx: PocketsphinxSettings | None = None,
     command_model_dir: Path | None = None, whisper_model_dir: Path | None = None,
+    whisper_templates: WearerTemplates | None = None,
 ) -> Recognizer:
+    """``whisper_templates``: a wearer's ``WearerTemplates`` for the whisper engine."""
     if engine == "pocketsphinx":
         from appliance.speech.engine_pocketsphinx import PocketsphinxRecognizer
 
@@ -86,7 +91,7 @@ def create_recognizer(
     if engine == "whisper":
         from appliance.speech.engine_whisper import WhisperRecognizer
 
-        return WhisperRecognizer(vocab, whisper_model_dir)
+        return WhisperRecognizer(vocab, whisper_model_dir, templates=whisper_templates)
     if engine == "vosk":
         from appliance.speech.engine_vosk import VoskRecognizer, resolve_vosk_model
 

@@ -117,10 +117,9 @@ def cmd_enroll(args: argparse.Namespace) -> int:
         finish()
     try:
         adapted, report, _ = adapt_session(session, name)
-        report["held_back_default"] = _score_default(args.config, session,
-                                                     set(report["held_back"]))
-        profile = write_profile(profiles_dir, name,
-                                lambda folder: write_into(folder, session, adapted, report))
+        templates = _default_engine_report(args.config, session, report)
+        profile = write_profile(profiles_dir, name, lambda folder: write_into(
+            folder, session, adapted, report, templates))
     except (EnrollmentError, CommandModelError, AnchorBankError, ProfileError) as exc:
         raise CommandError(str(exc)) from None
     print(summary_line(profile))
@@ -128,19 +127,30 @@ def cmd_enroll(args: argparse.Namespace) -> int:
     return 0
 
 
-def _score_default(config: str | None, session: Any, keys: set[str]) -> dict[str, Any] | None:
-    """The configured generic engine on the held-back takes (None, logged, if it cannot
-    run: the profile is still made, the report just lacks that row)."""
+def _default_engine_report(config: str | None, session: Any, report: dict[str, Any]
+                           ) -> Any:
+    """The configured generic engine on the held-back takes (``held_back_default``); when it
+    is whisper, also with templates of the other takes (``held_back_default_profile``), and
+    the profile's templates of every take are returned. When the engine cannot run, this is
+    logged and the profile is still made without those rows."""
     from appliance.speech.pipeline import SpeechPipeline
     from appliance.speech.recognizer import EngineUnavailable
-    from appliance.speech.wearer_enroll import score_default_engine
+    from appliance.speech.wearer_enroll import score_default_engine, whisper_templates
 
     try:
         pipeline = SpeechPipeline.from_config(config, wearer="")
     except EngineUnavailable as exc:
         log.warning("enroll: the default engine cannot score the held-back takes: %s", exc)
         return None
-    return score_default_engine(pipeline, session, keys)
+    held = set(report["held_back"])
+    report["held_back_default"] = score_default_engine(pipeline, session, held)
+    if pipeline.engine != "whisper":
+        return None
+    recognizer: Any = pipeline.recognizer  # engine_whisper.WhisperRecognizer
+    recognizer.templates = whisper_templates(pipeline, session, frozenset(held))
+    report["held_back_default_profile"] = score_default_engine(pipeline, session, held)
+    recognizer.templates = None
+    return whisper_templates(pipeline, session)
 
 
 def generic_judge() -> Any:

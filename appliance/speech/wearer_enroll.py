@@ -36,6 +36,13 @@ from appliance.speech.enrollment import Session
 from appliance.speech.speech_embedding import FrontEndModels, shared_models
 from appliance.speech.training.anchor_bank import AnchorBank, load_anchor_bank
 from appliance.speech.wearer_profile import MODEL_DIR, REPORT_FILE, TAKES_DIR, WearerProfile
+from appliance.speech.wearer_templates import (
+    MAX_FRAMES,
+    MIN_FRAMES,
+    NONE_LABEL,
+    TEMPLATES_FILE,
+    WearerTemplates,
+)
 
 log = logging.getLogger(__name__)
 
@@ -151,12 +158,51 @@ def score_default_engine(pipeline: Any, session: Session, keys: set[str]) -> dic
             "negatives": neg, "fired": fired}
 
 
-def write_into(folder: Path, session: Session, adapted: Adapted, report: dict[str, Any]
-               ) -> dict[str, Any]:
+def _utterance_states(pipeline: Any, samples: np.ndarray) -> np.ndarray | None:
+    """Whisper's encoder states of the take's longest utterance, cut by the same endpointer
+    as at run time (so a template starts and ends where a live command does)."""
+    from appliance.speech.capture import ArraySource
+
+    pipeline.reset()
+    pad = np.zeros(8000, np.int16)
+    states = []
+    for _ in pipeline.process(ArraySource(np.concatenate([pad, samples, pad])).frames()):
+        result = getattr(pipeline.recognizer, "last_result", None)
+        if result is not None and result.encoded is not None:
+            states.append(result.encoded)
+    return max(states, key=len) if states else None
+
+
+def whisper_templates(pipeline: Any, session: Session, skip: frozenset[str] = frozenset()
+                      ) -> WearerTemplates | None:
+    """The session's takes (but ``skip``) as the whisper engine's templates: commands under
+    their intent, every negative as "none". None when no take gave an utterance."""
+    texts = {step.key: step.text for step in session.steps}
+    takes, labels, phrases = [], [], []
+    for take in session.takes:
+        if take.key in skip:
+            continue
+        states = _utterance_states(pipeline, take.samples)
+        if states is None or not MIN_FRAMES <= len(states) <= MAX_FRAMES:
+            log.info("enroll: take %s gave no utterance to Whisper: not a template", take.key)
+            continue
+        takes.append(states)
+        labels.append(take.label.split(":", 1)[1] if take.label.startswith("wake:")
+                      else NONE_LABEL)
+        phrases.append(texts.get(take.key, ""))
+    if not takes:
+        return None
+    return WearerTemplates(takes, labels, phrases, pipeline.recognizer.model.weights_sha256)
+
+
+def write_into(folder: Path, session: Session, adapted: Adapted, report: dict[str, Any],
+               templates: WearerTemplates | None = None) -> dict[str, Any]:
     """The ``build`` step of ``write_profile``: model, takes and report into ``folder``."""
     import json
 
     adapted.model.save(folder / MODEL_DIR)
+    if templates is not None:
+        templates.save(folder / TEMPLATES_FILE)
     takes = folder / TAKES_DIR
     takes.mkdir(mode=0o700)
     rows = []
@@ -173,16 +219,21 @@ def write_into(folder: Path, session: Session, adapted: Adapted, report: dict[st
     (folder / REPORT_FILE).write_text(json.dumps(report, indent=1, sort_keys=True) + "\n")
     return {"report": {k: report[k] for k in ("takes", "held_back_generic",
                                               "held_back_adapted", "held_back_default",
-                                              "cpu_s") if k in report}}
+                                              "held_back_default_profile", "cpu_s")
+                       if k in report}}
 
 
 def summary_line(profile: WearerProfile) -> str:
     r = profile.report
     g, a = r.get("held_back_generic", {}), r.get("held_back_adapted", {})
     d = r.get("held_back_default") or {}
+    dp = r.get("held_back_default_profile") or {}
     created = profile.meta.get("created_at")
     default = (f"; default engine ({d.get('engine')}) heard {d.get('correct')}/"
                f"{d.get('commands')}, fired on {d.get('fired')}" if d else "")
+    if dp:
+        default += (f" -> with the wearer's templates heard {dp.get('correct')}/"
+                    f"{dp.get('commands')}, fired on {dp.get('fired')}")
     return (f"{profile.name}: {r.get('takes', '?')} takes, created {created}; "
             f"held-back commands heard generic {g.get('correct', '?')}/{g.get('commands', '?')}"
             f" -> adapted {a.get('correct', '?')}/{a.get('commands', '?')}, negatives fired "

@@ -64,6 +64,7 @@ BEAM_SIZE = 5
 FIRST_PASS_TOKENS = 8  # "Robot, walk forward please." is 6; 0: always the full budget
 MAX_TOKENS_BASE = 6
 MAX_TOKENS_PER_S = 4.0  # commands are ~3 tokens per second; more is a runaway
+ENCODER_HOP = 2 * HOP  # samples per encoder state: the encoder halves the mel frame rate
 
 
 class WhisperUnavailable(RuntimeError):
@@ -79,6 +80,9 @@ class WhisperResult:
     # (token text, probability) of ``text``'s tokens forced through the decoder *without*
     # the prompt: what the audio alone supports (empty when not computed).
     unprompted: tuple[tuple[str, float], ...] = ()
+    # The encoder's states of the utterance (frames of 20 ms, 384 numbers; the padding cut
+    # off): what a wearer's templates are compared with (wearer_templates).
+    encoded: np.ndarray | None = dataclasses.field(default=None, compare=False, repr=False)
 
 
 def default_model_dir() -> Path:
@@ -122,6 +126,13 @@ def _is_int8_dir(model_dir: Path) -> bool:
     """The int8 copy is the package's own folder, or any folder holding the marker file
     that ``whisper_int8`` writes (tests make copies)."""
     return model_dir.resolve() == INT8_MODEL_DIR or (model_dir / INT8_MARKER).is_file()
+
+
+def weights_sha256(model_dir: Path | None = None) -> str:
+    """The pinned sha256 of the weights ``WhisperModel(model_dir)`` runs (int8 or float),
+    known without loading them."""
+    directory = model_dir if model_dir is not None else default_model_dir()
+    return (INT8_MODEL_FILES if _is_int8_dir(directory) else MODEL_FILES)["model.bin"]
 
 
 _SENTENCE_END = re.compile(r"(?<=[.?!])\s+")
@@ -170,6 +181,8 @@ class WhisperModel:
             raise WhisperUnavailable(f"Whisper model in {directory} cannot be loaded: "
                                      f"{exc}") from None
         self._ct2 = ctranslate2
+        #: Which weights run: a wearer's templates are only valid with the ones that made them.
+        self.weights_sha256 = weights_sha256(directory)
         self._eot = self._special("<|endoftext|>")
         self._start = [self._special("<|startoftranscript|>"), self._special("<|notimestamps|>")]
         self._prev = self._special("<|startofprev|>")
@@ -221,6 +234,7 @@ class WhisperModel:
         x = np.concatenate([np.asarray(audio, dtype=np.float32), np.zeros(pad, np.float32)])
         encoded = self._model.encode(self._ct2.StorageView.from_array(log_mel(x)[None]),
                                      to_cpu=True)
+        states = np.array(encoded, dtype=np.float32)[0, : -(-len(audio) // ENCODER_HOP)]
         duration_s = len(audio) / SAMPLE_RATE_HZ
         budget = int(MAX_TOKENS_BASE + MAX_TOKENS_PER_S * min(duration_s, 5.0))
         if max_tokens > 0:
@@ -245,4 +259,4 @@ class WhisperModel:
             unprompted = tuple((self._tok.decode([t]), float(p))
                                for t, p in zip(kept, aligned.text_token_probs, strict=False))
         return WhisperResult(text, raw, float(result.scores[0]), float(result.no_speech_prob),
-                             unprompted)
+                             unprompted, states)

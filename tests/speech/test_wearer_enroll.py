@@ -1,6 +1,7 @@
 """Enrollment end to end through the command line: real synthetic takes (Flite) in a
---from-dir folder, adaptation, the profile on disk, eval-speech --wearer, the pipeline's
-fallback to the generic model when the profile is damaged, list and delete."""
+--from-dir folder, adaptation, the Whisper templates, the profile on disk, eval-speech
+--wearer, the pipeline's fallback to the generic model when the profile is damaged, list and
+delete."""
 
 from __future__ import annotations
 
@@ -45,9 +46,23 @@ def test_enroll_writes_a_private_checked_profile_with_a_report(enrolled, capsys)
     profile = load_profile(profiles, "anna")
     report = json.loads((profile.path / "report.json").read_text())
     assert report["takes"] >= 20 and report["held_back"]
-    for key in ("held_back_generic", "held_back_adapted", "held_back_default"):
+    for key in ("held_back_generic", "held_back_adapted", "held_back_default",
+                "held_back_default_profile"):
         assert report[key]["commands"] >= 5
     assert report["held_back_default"]["engine"] == "whisper"  # the generic default engine
+    # The default engine's second opinion: every take that gave an utterance, commands
+    # under their intent, negatives as "none".
+    from appliance.speech.wearer_templates import TEMPLATES_FILE, WearerTemplates
+    from appliance.speech.whisper_model import weights_sha256
+
+    templates = WearerTemplates.load(profile.path / TEMPLATES_FILE, weights_sha256(),
+                                     ["maintain", "stand", "sit", "stop", "walk",
+                                      "slow_down", "speed_up"])
+    assert len(templates.labels) >= report["takes"] - 2
+    assert set(templates.intents) == {"maintain", "stand", "sit", "stop", "walk",
+                                      "slow_down", "speed_up"}
+    assert "none" in templates.labels
+    assert TEMPLATES_FILE in profile.meta["files"]  # sealed with the rest
     # Adapted thresholds are never below the generic model's.
     assert all(t["threshold"] >= t["generic"] for t in report["thresholds"].values())
     assert (profile.path / "takes" / "takes.csv").is_file()
@@ -79,7 +94,7 @@ def test_eval_speech_with_the_wearer_uses_the_profile(enrolled, tmp_path, capsys
     assert main(["eval-speech", str(tmp_path / "manifest.csv"), "--wearer", "anna",
                  "--config", str(config)]) == 0
     out = capsys.readouterr().out
-    assert out.startswith("engine embedding (wearer anna's profile)")
+    assert out.startswith("engine whisper (wearer anna's profile)")
 
 
 def test_the_configured_wearer_runs_unless_an_engine_is_named(enrolled, tmp_path):
@@ -97,16 +112,45 @@ def test_the_configured_wearer_runs_unless_an_engine_is_named(enrolled, tmp_path
     assert other.engine == "pocketsphinx" and other.config.wearer == ""
 
 
-def test_with_the_default_whisper_engine_a_profile_is_not_used(enrolled, tmp_path, caplog):
+def test_with_the_default_whisper_engine_the_profiles_templates_run(enrolled, tmp_path,
+                                                                   caplog):
     from appliance.speech.pipeline import SpeechPipeline
 
     _, profiles, _ = enrolled
     config = tmp_path / "exovoice.toml"
     config.write_text(f'[speech]\nprofiles_dir = "{profiles}"\nwearer = "anna"\n')
+    with caplog.at_level(logging.INFO, logger="appliance.speech.pipeline"):
+        pipe = SpeechPipeline.from_config(config)
+    assert pipe.engine == "whisper" and pipe.config.wearer == "anna"
+    assert pipe.recognizer.templates is not None  # type: ignore[attr-defined]
+    assert any("takes as templates" in r.getMessage() for r in caplog.records)
+
+
+def test_a_profile_without_templates_runs_the_generic_whisper_engine(enrolled, tmp_path,
+                                                                    caplog):
+    """A profile made before the templates existed: still valid for the embedding engine,
+    and with whisper the generic model runs and the log says why."""
+    from appliance.speech.pipeline import SpeechPipeline
+    from appliance.speech.wearer_profile import PROFILE_FILE, load_profile
+    from appliance.speech.wearer_templates import TEMPLATES_FILE
+
+    _, profiles, _ = enrolled
+    copy = tmp_path / "wearers"
+    shutil.copytree(profiles, copy, symlinks=True)
+    folder = load_profile(copy, "anna").path
+    (folder / TEMPLATES_FILE).unlink()
+    meta = json.loads((folder / PROFILE_FILE).read_text())
+    del meta["files"][TEMPLATES_FILE]
+    (folder / PROFILE_FILE).write_text(json.dumps(meta))
+    config = tmp_path / "exovoice.toml"
+    config.write_text(f'[speech]\nprofiles_dir = "{copy}"\nwearer = "anna"\n')
     with caplog.at_level(logging.WARNING, logger="appliance.speech.pipeline"):
         pipe = SpeechPipeline.from_config(config)
     assert pipe.engine == "whisper" and pipe.config.wearer == ""
-    assert any("whisper engine runs without it" in r.getMessage() for r in caplog.records)
+    assert pipe.recognizer.templates is None  # type: ignore[attr-defined]
+    assert any("has no Whisper templates" in r.getMessage() for r in caplog.records)
+    embedding = SpeechPipeline.from_config(config, engine="embedding", wearer="anna")
+    assert embedding.config.wearer == "anna"
 
 
 def test_a_damaged_profile_is_refused_and_the_generic_model_runs(enrolled, tmp_path, caplog,
