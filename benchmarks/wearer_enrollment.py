@@ -37,7 +37,12 @@ from appliance.speech.evaluation import evaluate, read_manifest
 from appliance.speech.evaluation_runner import FileEvaluator
 from appliance.speech.pipeline import SpeechPipeline
 from appliance.speech.wearer_cli import generic_judge
-from appliance.speech.wearer_enroll import adapt_session, whisper_templates, write_into
+from appliance.speech.wearer_enroll import (
+    adapt_session,
+    take_states,
+    whisper_templates,
+    write_into,
+)
 from appliance.speech.wearer_profile import write_profile
 
 NEAR_MISS = "distractor_after_wake"
@@ -165,7 +170,9 @@ def main() -> int:
             adapted, report, _ = adapt_session(session, f"w{i}")
             cpu_s = time.process_time() - t0
             t0 = time.process_time()
-            templates = whisper_templates(template_maker, session) if template_maker else None
+            templates = whisper_templates(
+                session, take_states(template_maker, session),
+                template_maker.recognizer.model.weights_sha256) if template_maker else None
             templates_cpu_s = time.process_time() - t0
             write_profile(profiles, f"w{i}", lambda f, s=session, a=adapted, r=report,
                           t=templates: write_into(f, s, a, r, t))

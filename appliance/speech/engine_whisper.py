@@ -67,6 +67,10 @@ MIN_AVG_LOGPROB_STOP = -1.1
 # 43 / 29 / 36 %, no false activation in any.
 MIN_UNPROMPTED_P = 0.005
 MIN_UNPROMPTED_P_PARTIAL = 0.05
+# A command read at a pause ends the utterance after the short hangover only when Whisper is
+# this sure of it (stop always does). In noise the endpointer takes a gap between words for
+# the end: "robot, sit with me a minute" became "Robot, sit." at a pause and fired sit.
+MIN_AVG_LOGPROB_EARLY = -math.inf
 # A wearer's templates rescue an utterance without a command only when Whisper was unsure of
 # what it wrote: a text at a mean log p above this is what was said ("robot, what time is
 # it?" at -0.1), however close it sounds to a take. Chosen on the tune voices
@@ -297,7 +301,16 @@ class WhisperRecognizer:
                 if self._speculative >= MAX_SPECULATIVE or not self._in_pause():
                     return []
                 self._speculative += 1
-            self._partial = [w.text for w in self._words(self._decode(), final=False)]
+            result = self._decode()
+            words = [w.text for w in self._words(result, final=False)]
+            at = self._last_wake(words)
+            if at >= 0 and result.avg_logprob < MIN_AVG_LOGPROB_EARLY and not (
+                    set(words[at:]) & self._stop_words):
+                # Not sure enough to end the utterance after the short hangover: the wake
+                # word alone, so the endpointer waits the long one, and ``finish`` reuses
+                # this decoding if nothing more is said.
+                words = words[: at + len(self.wake_words)]
+            self._partial = words
         return list(self._partial)
 
     def finish(self, trailing_pause_s: float = 0.0) -> Transcript:

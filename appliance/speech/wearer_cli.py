@@ -135,7 +135,11 @@ def _default_engine_report(config: str | None, session: Any, report: dict[str, A
     logged and the profile is still made without those rows."""
     from appliance.speech.pipeline import SpeechPipeline
     from appliance.speech.recognizer import EngineUnavailable
-    from appliance.speech.wearer_enroll import score_default_engine, whisper_templates
+    from appliance.speech.wearer_enroll import (
+        score_default_engine,
+        take_states,
+        whisper_templates,
+    )
 
     try:
         pipeline = SpeechPipeline.from_config(config, wearer="")
@@ -147,10 +151,12 @@ def _default_engine_report(config: str | None, session: Any, report: dict[str, A
     if pipeline.engine != "whisper":
         return None
     recognizer: Any = pipeline.recognizer  # engine_whisper.WhisperRecognizer
-    recognizer.templates = whisper_templates(pipeline, session, frozenset(held))
+    states = take_states(pipeline, session)
+    sha = recognizer.model.weights_sha256
+    recognizer.templates = whisper_templates(session, states, sha, frozenset(held))
     report["held_back_default_profile"] = score_default_engine(pipeline, session, held)
     recognizer.templates = None
-    return whisper_templates(pipeline, session)
+    return whisper_templates(session, states, sha)
 
 
 def generic_judge() -> Any:

@@ -173,26 +173,32 @@ def _utterance_states(pipeline: Any, samples: np.ndarray) -> np.ndarray | None:
     return max(states, key=len) if states else None
 
 
-def whisper_templates(pipeline: Any, session: Session, skip: frozenset[str] = frozenset()
-                      ) -> WearerTemplates | None:
-    """The session's takes (but ``skip``) as the whisper engine's templates: commands under
-    their intent, every negative as "none". None when no take gave an utterance."""
-    texts = {step.key: step.text for step in session.steps}
-    takes, labels, phrases = [], [], []
+def take_states(pipeline: Any, session: Session) -> dict[str, np.ndarray]:
+    """Whisper's encoder states of every take that gave an utterance, by take key: made once
+    per enrollment, for the report's templates and the profile's."""
+    out = {}
     for take in session.takes:
-        if take.key in skip:
-            continue
         states = _utterance_states(pipeline, take.samples)
         if states is None or not MIN_FRAMES <= len(states) <= MAX_FRAMES:
             log.info("enroll: take %s gave no utterance to Whisper: not a template", take.key)
             continue
-        takes.append(states)
-        labels.append(take.label.split(":", 1)[1] if take.label.startswith("wake:")
-                      else NONE_LABEL)
-        phrases.append(texts.get(take.key, ""))
-    if not takes:
+        out[take.key] = states
+    return out
+
+
+def whisper_templates(session: Session, states: dict[str, np.ndarray], weights_sha256: str,
+                      skip: frozenset[str] = frozenset()) -> WearerTemplates | None:
+    """The takes (but ``skip``) as the whisper engine's templates: commands under their
+    intent, every negative as "none". None when no take gave an utterance."""
+    texts = {step.key: step.text for step in session.steps}
+    kept = [t for t in session.takes if t.key in states and t.key not in skip]
+    if not kept:
         return None
-    return WearerTemplates(takes, labels, phrases, pipeline.recognizer.model.weights_sha256)
+    return WearerTemplates(
+        [states[t.key] for t in kept],
+        [t.label.split(":", 1)[1] if t.label.startswith("wake:") else NONE_LABEL
+         for t in kept],
+        [texts.get(t.key, "") for t in kept], weights_sha256)
 
 
 def write_into(folder: Path, session: Session, adapted: Adapted, report: dict[str, Any],
