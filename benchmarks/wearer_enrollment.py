@@ -36,7 +36,7 @@ from appliance.speech.evalset import HELDOUT_VOICES, TUNE_VOICES
 from appliance.speech.evaluation import evaluate, read_manifest
 from appliance.speech.evaluation_runner import FileEvaluator
 from appliance.speech.pipeline import SpeechPipeline
-from appliance.speech.wearer_cli import generic_judge
+from appliance.speech.wearer_cli import generic_judge, pipeline_judge
 from appliance.speech.wearer_enroll import (
     adapt_session,
     take_states,
@@ -146,7 +146,6 @@ def main() -> int:
     rows = read_manifest(manifest)
     wanted = [v for v in args.voices.split(",") if v]
     results = {}
-    judge = generic_judge()
     print(f"enrollment script: {len(enrollment_script(3))} steps; the wearer's time with the "
           f"defaults: {session_seconds(3, None) / 60:.1f} min (prompts + beep + fixed windows)")
     with tempfile.TemporaryDirectory() as tmp_name:
@@ -156,6 +155,7 @@ def main() -> int:
         # The default engine makes the templates (whisper), as exovoice enroll does.
         template_maker = SpeechPipeline.from_config(cfg_path, engine="whisper", wearer="") \
             if any(e.startswith("whisper") for e in engines) else None
+        judge = pipeline_judge(template_maker) if template_maker else generic_judge()
         for i, v in enumerate(voices):
             label = f"{v.engine}-{v.name}"
             voice_rows = [r for r in rows if r.voice == v.label]

@@ -103,7 +103,7 @@ def cmd_enroll(args: argparse.Namespace) -> int:
         leds = open_led_progress(args.config)
         if leds is not None:
             sinks.append(leds)
-    heard = generic_judge()
+    heard = take_judge(args.config)
     from appliance.speech.enrollment_headset import HeadsetUnavailable
 
     try:
@@ -157,6 +157,44 @@ def _default_engine_report(config: str | None, session: Any, report: dict[str, A
     report["held_back_default_profile"] = score_default_engine(pipeline, session, held)
     recognizer.templates = None
     return whisper_templates(session, states, sha)
+
+
+def take_judge(config: str | None) -> Any:
+    """The take check's "sounded like another command": the configured default engine when
+    it is whisper (it hears the wearer's voice as the appliance will), else the generic
+    embedding model. With the embedding judge, held-out voices lost right takes: 4 of 23
+    commands of Flite kal16, which Whisper hears without an error (docs/wearers.md)."""
+    from appliance.speech.pipeline import SpeechPipeline
+    from appliance.speech.recognizer import EngineUnavailable
+
+    try:
+        pipeline = SpeechPipeline.from_config(config, wearer="")
+    except EngineUnavailable as exc:
+        log.warning("enroll: the default engine cannot check takes: %s", exc)
+        return generic_judge()
+    if pipeline.engine != "whisper":
+        return generic_judge()
+    return pipeline_judge(pipeline)
+
+
+def pipeline_judge(pipeline: Any) -> Any:
+    """(class, confidence) of a take by the whole pipeline: "wake:<intent>" when exactly one
+    command fired, with its event confidence (for whisper exp(mean token log p), so the
+    check's 0.9 means a mean log p of -0.1 or better), else ("none", 0)."""
+    import numpy as np
+
+    from appliance.speech.capture import ArraySource
+
+    def heard(samples: Any) -> tuple[str, float]:
+        pipeline.reset()
+        pad = np.zeros(8000, np.int16)
+        fired = [e for e in pipeline.process(
+            ArraySource(np.concatenate([pad, samples, pad])).frames()) if e.intent]
+        if len(fired) != 1:
+            return "none", 0.0
+        return f"wake:{fired[0].intent}", float(fired[0].confidence)
+
+    return heard
 
 
 def generic_judge() -> Any:

@@ -144,3 +144,32 @@ def test_templates_of_other_whisper_weights_are_refused_by_the_engine():
     with pytest.raises(EngineUnavailable, match="other Whisper weights"):
         WhisperRecognizer(_vocab(), model=OtherWeights(  # type: ignore[arg-type]
             WhisperResult("", "", 0.0, 1.0)), templates=_templates())
+
+
+@pytest.fixture(scope="module")
+def whisper_pipeline():
+    from appliance.speech.pipeline import SpeechPipeline
+
+    return SpeechPipeline.from_config(engine="whisper", wearer="")
+
+
+def test_with_whisper_the_default_engine_judges_whether_a_take_is_another_command(
+        whisper_pipeline):
+    """Enrollment's "sounded like another command": the engine that will hear the wearer."""
+    from appliance.speech.capture import read_wav
+    from appliance.speech.enrollment import OTHER_COMMAND_P, Step, check_take
+    from appliance.speech.wearer_cli import pipeline_judge
+    from tests.speech.speech_helpers import DEMO_DIR
+
+    judge = pipeline_judge(whisper_pipeline)
+    stop = read_wav(DEMO_DIR / "06_stop.wav")
+    label, p = judge(stop)
+    assert label == "wake:stop" and 0.0 < p <= 1.0
+    assert judge(np.zeros(16000, np.int16)) == ("none", 0.0)
+    prompted_stand = Step("cmd01-stand", "command", "robot, stand up", "wake:stand")
+    verdict = check_take(stop, prompted_stand, noise_floor_db=None, heard=judge)
+    assert verdict.ok is (p < OTHER_COMMAND_P)
+    if not verdict.ok:
+        assert verdict.reason == "sounded like stop"
+    prompted_stop = Step("cmd03-stop", "command", "robot, stop", "wake:stop")
+    assert check_take(stop, prompted_stop, noise_floor_db=None, heard=judge).ok
