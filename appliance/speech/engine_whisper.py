@@ -68,9 +68,13 @@ MIN_AVG_LOGPROB_STOP = -1.1
 MIN_UNPROMPTED_P = 0.005
 MIN_UNPROMPTED_P_PARTIAL = 0.05
 # A command read at a pause ends the utterance after the short hangover only when Whisper is
-# this sure of it (stop always does). In noise the endpointer takes a gap between words for
-# the end: "robot, sit with me a minute" became "Robot, sit." at a pause and fired sit.
-MIN_AVG_LOGPROB_EARLY = -math.inf
+# this sure of it (stop always does); otherwise the long hangover, and the same decoding if
+# nothing more is said. In noise the endpointer takes a gap between words for the end:
+# "robot, sit with me a minute" became "Robot, sit." (-0.27 .. -0.81) at a pause and fired
+# sit. On the tune voices (docs/speech.md): non-commands after the wake word that fired a
+# command other than stop 10 -> 4 of 360; all commands 24.0 -> 24.7 % IER, clean latency
+# p50 / p95 315 / 402 -> 377 / 555 ms.
+MIN_AVG_LOGPROB_EARLY = -0.3
 # A wearer's templates rescue an utterance without a command only when Whisper was unsure of
 # what it wrote: a text at a mean log p above this is what was said ("robot, what time is
 # it?" at -0.1), however close it sounds to a take. Chosen on the tune voices
