@@ -397,3 +397,22 @@ def test_the_engine_is_refused_at_start_without_its_packages(monkeypatch):
     vocab = CommandVocabulary.from_intents({"stop": ["stop"]}, "robot")
     with pytest.raises(EngineUnavailable, match="not installed"):
         WhisperRecognizer(vocab)
+
+
+@pytest.mark.parametrize(("text", "logprob", "partial", "final"), [
+    # Sure: the command ends the utterance after the short hangover.
+    ("Robot, stand up.", -0.2, ["robot", "stand", "up"], ["robot", "stand", "up"]),
+    # Unsure: the wake word alone, so the endpointer waits the long hangover ("robot, sit
+    # with me a minute" in a fan ended at "Robot, sit."); the same decoding at the end.
+    ("Robot, stand up.", -0.6, ["robot"], ["robot", "stand", "up"]),
+    # Stop never waits.
+    ("Robot, stop.", -0.6, ["robot", "stop"], ["robot", "stop"]),
+])
+def test_only_a_sure_command_at_a_pause_ends_the_utterance_early(text, logprob, partial,
+                                                                 final):
+    model = ScriptedModel(WhisperResult(text, "", logprob, 0.0))
+    rec = WhisperRecognizer(_vocab(), model=model)  # type: ignore[arg-type]
+    _speak(rec, 50, 20)
+    assert rec.partial() == partial
+    assert [w.text for w in rec.finish().words] == final
+    assert model.calls == 1
