@@ -6,7 +6,12 @@ with: the wearer says "robot" and then something that is no command ("robot, wha
 it"). A grammar-constrained decoder maps any sound to the nearest command, so this is the
 out-of-grammar rejection of the recogniser itself. Voices of both splits, clean audio.
 
-    python benchmarks/speech_near_misses.py [--engine pocketsphinx]
+    python benchmarks/speech_near_misses.py [--engine pocketsphinx] [--more]
+
+``--more``: the 30 sentences of ``MORE_NEAR_MISSES`` instead, each clean and once in noise
+(fan 10 dB, fan 5 dB, babble 10 dB in turn), where a gap between words in noise can end the
+utterance at the command the sentence starts with. A stop is counted apart: a stop word after
+the wake word is read as stop on purpose ("robot, stop the music"), and ends in a hold.
 """
 
 from __future__ import annotations
@@ -17,21 +22,35 @@ import platform
 import tempfile
 from pathlib import Path
 
+import numpy as np
+
 from appliance.speech.capture import split_frames
 from appliance.speech.evalset import (
     HELDOUT_VOICES,
+    MORE_NEAR_MISSES,
     NEAR_MISSES,
     TUNE_VOICES,
     Voice,
+    _mix,
     _place,
     _to_int16,
+    active_power,
+    make_noise,
     synthesize,
 )
 from appliance.speech.pipeline import SpeechPipeline
 
+NOISES = (("fan", 10.0), ("fan", 5.0), ("babble", 10.0))
 
-def fired(pipeline: SpeechPipeline, voice: Voice, text: str, tmp: Path) -> list[str]:
-    audio, _ = _place(synthesize(voice, text, tmp), 0.5, 0.6)
+
+def fired(pipeline: SpeechPipeline, voice: Voice, text: str, tmp: Path,
+          noise: tuple[str, float, np.random.Generator] | None = None) -> list[str]:
+    speech = synthesize(voice, text, tmp)
+    audio, _ = _place(speech, 0.5, 0.6)
+    if noise is not None:
+        kind, snr_db, rng = noise
+        audio = _mix(audio, make_noise(kind, len(audio), rng, tmp), snr_db,
+                     active_power(speech))
     pipeline.reset()
     return [e.intent for e in pipeline.process(split_frames(_to_int16(audio)))
             if e.intent is not None]
@@ -40,6 +59,7 @@ def fired(pipeline: SpeechPipeline, voice: Voice, text: str, tmp: Path) -> list[
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--engine", default="pocketsphinx")
+    ap.add_argument("--more", action="store_true", help="MORE_NEAR_MISSES, clean and in noise")
     args = ap.parse_args()
     cpus = sorted(os.sched_getaffinity(0))
     os.sched_setaffinity(0, {cpus[0]})
@@ -49,16 +69,23 @@ def main() -> int:
     with tempfile.TemporaryDirectory() as name:
         tmp = Path(name)
         for split, voices in (("tune", TUNE_VOICES), ("heldout", HELDOUT_VOICES)):
-            n = bad = 0
+            rng = np.random.default_rng(11)
+            n = bad = stops = 0
             for voice in voices:
-                for text in NEAR_MISSES:
-                    intents = fired(pipeline, voice, text, tmp)
-                    n += 1
-                    if intents:
-                        bad += 1
-                        print(f"  {split} {voice.label}: {text!r} -> {intents}")
+                for j, text in enumerate(MORE_NEAR_MISSES if args.more else NEAR_MISSES):
+                    kind, snr = NOISES[j % len(NOISES)]
+                    for noise in ([None, (kind, snr, rng)] if args.more else [None]):
+                        intents = fired(pipeline, voice, text, tmp, noise)
+                        n += 1
+                        where = "clean" if noise is None else f"{kind} {snr:g} dB"
+                        if intents and set(intents) == {"stop"} and args.more:
+                            stops += 1
+                        elif intents:
+                            bad += 1
+                            print(f"  {split} {voice.label} {where}: {text!r} -> {intents}")
+            also = f"; {stops} more fired only stop" if args.more else ""
             print(f"{args.engine} {split}: {bad}/{n} near misses after the wake word fired a "
-                  f"command ({100 * bad / n:.0f} %)", flush=True)
+                  f"command ({100 * bad / n:.1f} %){also}", flush=True)
     return 0
 
 

@@ -66,6 +66,21 @@ NEAR_MISSES = (
     "robot, turn off the radio", "robot, where are my keys", "robot, I need a break",
     "robot, good night",
 )
+#: More of them, for ``benchmarks/speech_near_misses.py --more`` (not in the eval set): many
+#: start like a command ("robot, sit with me a minute", "robot, stop the music"), which is
+#: where an endpointer that closes at a pause between words fires.
+MORE_NEAR_MISSES = (
+    "robot, can you hear me", "robot, it is cold in here", "robot, my knee hurts a little",
+    "robot, let us wait for the nurse", "robot, thank you very much",
+    "robot, that was a long day", "robot, the door is open", "robot, are you still working",
+    "robot, say hello to my friend", "robot, I want to go home", "robot, is it lunch time yet",
+    "robot, put on some music", "robot, the floor is wet", "robot, my sister is coming later",
+    "robot, do you like the rain", "robot, the walk was lovely", "robot, sit with me a minute",
+    "robot, stand back please", "robot, slowly does it", "robot, faster than yesterday",
+    "robot, stop the music", "robot, move the chair", "robot, keep quiet", "robot, stay here",
+    "robot, wait a second", "robot, hold on", "robot, never mind", "robot, call my daughter",
+    "robot, I feel dizzy", "robot, turn on the light",
+)
 BABBLE_SENTENCES = (
     "the meeting was moved to the afternoon", "she bought three apples at the market",
     "can you pass me the salt", "my brother lives in a small town", "the train leaves at nine",
