@@ -106,8 +106,9 @@ utterances:
   - move forward
   - move
   - forward
-  # variants
-  - start walking
+  # variants (not "start walking" / "start moving": one vowel from the stop phrases "stop
+  # walking" / "stop moving", and Whisper heard a Pico voice's "robot, stop moving" as
+  # "Robot, start moving."; docs/speech.md)
   - begin walking
   - walk ahead
   - walk forwards
@@ -115,7 +116,6 @@ utterances:
   - go forwards
   - move ahead
   - step forward
-  - start moving
   - let's walk
   - take a walk
   - walk now

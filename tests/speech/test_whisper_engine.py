@@ -416,3 +416,16 @@ def test_only_a_sure_command_at_a_pause_ends_the_utterance_early(text, logprob, 
     assert rec.partial() == partial
     assert [w.text for w in rec.finish().words] == final
     assert model.calls == 1
+
+
+def test_a_stop_heard_as_start_moving_is_no_command():
+    """Whisper heard a Pico voice's "robot, stop moving" as "Robot, start moving.": the walk
+    intent has no phrase one vowel from a stop phrase, so the text is refused, not walked."""
+    dataset = load_dataset(default_dataset_path())
+    walk = set(dataset.intents["walk"])
+    assert "begin walking" in walk and not walk & {"start moving", "start walking"}
+    vocab = CommandVocabulary.from_intents(dataset.intents, "robot")
+    rec = WhisperRecognizer(vocab, model=ScriptedModel(  # type: ignore[arg-type]
+        WhisperResult("Robot, start moving.", "", -0.04, 0.0)))
+    _speak(rec, 50, 20)
+    assert OTHER_TOKEN in [w.text for w in rec.finish().words]

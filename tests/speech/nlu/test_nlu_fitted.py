@@ -96,7 +96,7 @@ def _mutate(field: str, value: object) -> str:
     ("{not json", "not JSON"),
     ("[]", "not a exovoice-nlu-fitted/1 file"),
     (_mutate("format", "exovoice-nlu-fitted/0"), "not a exovoice-nlu-fitted/1 file"),
-    (_mutate("idf", [float("nan")] * 61), "not a finite number"),
+    (_mutate("idf", [float("nan")] * len(_shipped()["idf"])), "not a finite number"),
     (_mutate("idf", [1.0] * 3), "idf: expected a list of"),
     (_mutate("intercept", [True] * 8), "not a finite number"),
     (_mutate("class_names", ["stand", "fly"]), "class_names"),
