@@ -255,26 +255,28 @@ class WhisperRecognizer:
         return max((i for i in range(len(words) - n + 1)
                     if tuple(words[i : i + n]) == self.wake_words), default=-1)
 
+    def _said_after_wake(self, words: list[str]) -> list[str] | None:
+        """The words after the last wake word but the fillers: what the gate takes as the
+        command; None without a wake word."""
+        at = self._last_wake(words)
+        if at < 0:
+            return None
+        return [w for w in words[at + len(self.wake_words) :] if w not in self.vocab.fillers]
+
     def _exact(self, words: list[str]) -> list[str]:
         """Words after the last wake word that are command words but no command phrase
         ("robot, hello there" written "robot slow there") get the garbage word: Whisper
         writes what it heard, so a text that is no phrase of the intents file is no command,
         and the NLU's tolerance of paraphrase is for grammar decoders' near-misses."""
-        n = len(self.wake_words)
-        at = self._last_wake(words)
-        if at < 0:
-            return words
-        after = [w for w in words[at + n :] if w not in self.vocab.fillers]
+        after = self._said_after_wake(words)
         if not after or OTHER_TOKEN in after or " ".join(after) in self._phrases:
             return words
         return [*words, OTHER_TOKEN]
 
     def _has_command(self, words: tuple[Word, ...]) -> bool:
         """A command phrase after the last wake word: the gate has something to act on."""
-        texts = [w.text for w in words]
-        at = self._last_wake(texts)
-        after = [w for w in texts[at + len(self.wake_words):] if w not in self.vocab.fillers]
-        return at >= 0 and " ".join(after) in self._phrases
+        after = self._said_after_wake([w.text for w in words])
+        return after is not None and " ".join(after) in self._phrases
 
     def _rescue(self, result: WhisperResult, words: tuple[Word, ...]) -> tuple[Word, ...]:
         """The wearer's nearest take, when Whisper was unsure and the take is clearly

@@ -181,15 +181,10 @@ def pipeline_judge(pipeline: Any) -> Any:
     """(class, confidence) of a take by the whole pipeline: "wake:<intent>" when exactly one
     command fired, with its event confidence (for whisper exp(mean token log p), so the
     check's 0.9 means a mean log p of -0.1 or better), else ("none", 0)."""
-    import numpy as np
-
-    from appliance.speech.capture import ArraySource
+    from appliance.speech.wearer_enroll import take_events
 
     def heard(samples: Any) -> tuple[str, float]:
-        pipeline.reset()
-        pad = np.zeros(8000, np.int16)
-        fired = [e for e in pipeline.process(
-            ArraySource(np.concatenate([pad, samples, pad])).frames()) if e.intent]
+        fired = [e for e in take_events(pipeline, samples) if e.intent]
         if len(fired) != 1:
             return "none", 0.0
         return f"wake:{fired[0].intent}", float(fired[0].confidence)

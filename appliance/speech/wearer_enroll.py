@@ -14,7 +14,7 @@ from __future__ import annotations
 import csv
 import logging
 import time
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -135,19 +135,24 @@ def adapt_session(session: Session, wearer: str, *, generic: CommandModel | None
     return final, report, kept
 
 
+def take_events(pipeline: Any, samples: np.ndarray) -> Iterator[Any]:
+    """A take through the whole pipeline, with 0.5 s of silence either side (as a live
+    command has), from a reset: its utterance events, each as the recogniser finishes it."""
+    from appliance.speech.capture import ArraySource
+
+    pipeline.reset()
+    pad = np.zeros(8000, np.int16)
+    yield from pipeline.process(ArraySource(np.concatenate([pad, samples, pad])).frames())
+
+
 def score_default_engine(pipeline: Any, session: Session, keys: set[str]) -> dict[str, Any]:
     """The held-back takes through the whole pipeline of the generic default engine (the one
     that runs without a profile): the "before" a wearer compares the profile with."""
-    from appliance.speech.capture import ArraySource
-
     cmd = correct = neg = fired = 0
     for take in session.takes:
         if take.key not in keys:
             continue
-        pipeline.reset()
-        pad = np.zeros(8000, np.int16)
-        got = [e.intent for e in pipeline.process(
-            ArraySource(np.concatenate([pad, take.samples, pad])).frames()) if e.intent]
+        got = [e.intent for e in take_events(pipeline, take.samples) if e.intent]
         if take.label.startswith("wake:"):
             cmd += 1
             correct += got == [take.label.split(":", 1)[1]]
@@ -161,12 +166,8 @@ def score_default_engine(pipeline: Any, session: Session, keys: set[str]) -> dic
 def _utterance_states(pipeline: Any, samples: np.ndarray) -> np.ndarray | None:
     """Whisper's encoder states of the take's longest utterance, cut by the same endpointer
     as at run time (so a template starts and ends where a live command does)."""
-    from appliance.speech.capture import ArraySource
-
-    pipeline.reset()
-    pad = np.zeros(8000, np.int16)
     states = []
-    for _ in pipeline.process(ArraySource(np.concatenate([pad, samples, pad])).frames()):
+    for _ in take_events(pipeline, samples):
         result = getattr(pipeline.recognizer, "last_result", None)
         if result is not None and result.encoded is not None:
             states.append(result.encoded)

@@ -123,6 +123,8 @@ class WearerTemplates:
         self.phrases = tuple(phrases)
         self.weights_sha256 = weights_sha256
         self._commands = sorted({lab for lab in self.labels if lab != NONE_LABEL})
+        as_array = np.array(self.labels)
+        self._takes_of = {lab: np.flatnonzero(as_array == lab) for lab in set(self.labels)}
 
     @property
     def intents(self) -> list[str]:
@@ -136,9 +138,7 @@ class WearerTemplates:
                 or len(self._commands) < 2:
             return None
         costs = dtw_costs(q[:MAX_FRAMES], self.bank, self.lengths)
-        labels = np.array(self.labels)
-        best = {lab: int(np.flatnonzero(labels == lab)[np.argmin(costs[labels == lab])])
-                for lab in set(self.labels)}
+        best = {lab: int(idx[np.argmin(costs[idx])]) for lab, idx in self._takes_of.items()}
         ranked = sorted(self._commands, key=lambda lab: costs[best[lab]])
         first, second = best[ranked[0]], best[ranked[1]]
         negative = float(costs[best[NONE_LABEL]]) if NONE_LABEL in best else np.inf
