@@ -38,9 +38,10 @@ from appliance.speech.evaluation_runner import FileEvaluator
 from appliance.speech.pipeline import SpeechPipeline
 from appliance.speech.wearer_cli import generic_judge, pipeline_judge
 from appliance.speech.wearer_enroll import (
+    TakeRuns,
     adapt_session,
-    take_states,
-    whisper_templates,
+    session_report,
+    whisper_profile,
     write_into,
 )
 from appliance.speech.wearer_profile import write_profile
@@ -152,10 +153,13 @@ def main() -> int:
         profiles = Path(tmp_name) / "wearers"
         cfg_path = Path(tmp_name) / "exovoice.toml"
         cfg_path.write_text(f"[speech]\nprofiles_dir = \"{profiles}\"\n")
-        # The default engine makes the templates (whisper), as exovoice enroll does.
+        # As exovoice enroll does: with whisper the takes are checked by it, and each take's
+        # run is kept for the report and the templates; the embedding model is fitted only
+        # for the engines that run it.
         template_maker = SpeechPipeline.from_config(cfg_path, engine="whisper", wearer="") \
             if any(e.startswith("whisper") for e in engines) else None
-        judge = pipeline_judge(template_maker) if template_maker else generic_judge()
+        needs_model = any(ENGINES[e]["engine"] in ("embedding", "fusion") for e in engines
+                          if ENGINES[e].get("strict_wearer"))
         for i, v in enumerate(voices):
             label = f"{v.engine}-{v.name}"
             voice_rows = [r for r in rows if r.voice == v.label]
@@ -165,34 +169,43 @@ def main() -> int:
             if not (takes / "manifest.csv").is_file():
                 write_synthetic_takes(parse_voice(f"{v.engine}:{v.name}"), takes, seed=seed + i)
             steps = enrollment_script(3)
-            session = run_session(steps, FolderTakes(takes, steps), [], heard=judge)
+            runs = TakeRuns(template_maker) if template_maker else None
+            judge = pipeline_judge(runs) if runs else generic_judge()
             t0 = time.process_time()
-            adapted, report, _ = adapt_session(session, f"w{i}")
+            session = run_session(steps, FolderTakes(takes, steps), [], heard=judge)
+            session_cpu_s = time.process_time() - t0
+            adapted, cpu_s, templates = None, 0.0, None
+            t0 = time.process_time()
+            if needs_model or not runs:
+                adapted, report, _ = adapt_session(session, f"w{i}")
+            else:
+                report = session_report(session, f"w{i}")
             cpu_s = time.process_time() - t0
             t0 = time.process_time()
-            templates = whisper_templates(
-                session, take_states(template_maker, session),
-                template_maker.recognizer.model.weights_sha256) if template_maker else None
+            if runs:
+                templates = whisper_profile(runs, session, report)
             templates_cpu_s = time.process_time() - t0
             write_profile(profiles, f"w{i}", lambda f, s=session, a=adapted, r=report,
                           t=templates: write_into(f, s, a, r, t))
-            res = {"enroll": {"refused": len(session.refused), "missing": session.missing,
-                              "flagged": report["flagged"], "adapt_cpu_s": round(cpu_s, 1),
-                              "templates_cpu_s": round(templates_cpu_s, 1),
-                              "held_back_generic": {k: report["held_back_generic"][k] for k in
-                                                    ("correct", "commands", "fired",
-                                                     "negatives")},
-                              "held_back_adapted": {k: report["held_back_adapted"][k] for k in
-                                                    ("correct", "commands", "fired",
-                                                     "negatives")}}}
+            enroll = {"refused": len(session.refused), "missing": session.missing,
+                      "flagged": report["flagged"], "session_check_cpu_s": round(session_cpu_s, 1),
+                      "adapt_cpu_s": round(cpu_s, 1), "templates_cpu_s": round(templates_cpu_s, 1)}
+            for row in ("held_back_generic", "held_back_adapted", "held_back_default",
+                        "held_back_default_profile"):
+                if row in report:
+                    enroll[row] = {k: report[row][k] for k in
+                                   ("correct", "commands", "fired", "negatives")}
+            res = {"enroll": enroll}
             for name in engines:
                 kwargs = {"wearer": f"w{i}", **ENGINES[name]}
                 pipe = SpeechPipeline.from_config(cfg_path, **kwargs)  # type: ignore[arg-type]
                 res[name] = score(pipe, voice_rows)
             results[label] = res
             print(f"\n{label} ({len(voice_rows)} files): enrollment refused "
-                  f"{len(session.refused)} attempts, flagged {report['flagged']}, adaptation "
-                  f"{cpu_s:.1f} s CPU, Whisper templates {templates_cpu_s:.1f} s CPU")
+                  f"{len(session.refused)} attempts, flagged {report['flagged']}; CPU: the "
+                  f"session's take check {session_cpu_s:.1f} s, after the session: embedding "
+                  f"model {cpu_s:.1f} s, Whisper report + templates {templates_cpu_s:.1f} s "
+                  f"({report.get('cpu_s', {}).get('templates_take_runs', 0)} new take runs)")
             print(f"  {'':13s} {'IER clean':>14s} {'IER fan 5 dB':>14s} {'IER all':>8s} "
                   f"{'FA no wake':>10s} {'FA robot+other':>14s}")
             for name in engines:

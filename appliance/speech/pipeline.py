@@ -125,6 +125,14 @@ def _with_wearer(cfg: SpeechConfig, name: str, strict: bool
     # The profile's model runs in the embedding engine, or as the fusion engine's second
     # opinion when that is the configured engine.
     engine = "fusion" if cfg.engine == "fusion" else "embedding"
+    if not profile.has_model:
+        why = (f"wearer {name}'s profile ({profile.path.name}) has Whisper templates but no "
+               f"adapted model for the {engine} engine (enroll again with that engine "
+               "configured, or with --embedding-model)")
+        if strict:
+            raise EngineUnavailable(why)
+        log.warning("speech: %s; the generic %s engine runs", why, cfg.engine)
+        return cfg.replace(wearer=""), None
     log.info("speech: wearer %s's profile (%s) in use: %s engine with its adapted model",
              name, profile.path.name, engine)
     return cfg.replace(engine=engine, command_model_dir=profile.model_dir, wearer=name), None

@@ -28,6 +28,10 @@ def register(subparsers: Any) -> None:
     p.add_argument("--print-script", action="store_true",
                    help="list the script's steps (the keys --from-dir uses) and exit")
     p.add_argument("--no-leds", action="store_true", help="progress on the terminal only")
+    p.add_argument("--embedding-model", action="store_true",
+                   help="with the whisper engine, also fit the embedding engine's model "
+                        "(for a switch of [speech] engine later; about a minute more of CPU "
+                        "on a Pi 4). The embedding and fusion engines always fit it")
     p.add_argument("--device", default=None, help="headset name (default: config)")
     p.set_defaults(func=cmd_enroll)
 
@@ -67,8 +71,12 @@ def cmd_enroll(args: argparse.Namespace) -> int:
     from appliance.speech.training.anchor_bank import AnchorBankError
     from appliance.speech.wearer_enroll import (
         EnrollmentError,
+        TakeRuns,
         adapt_session,
+        score_default_engine,
+        session_report,
         summary_line,
+        whisper_profile,
         write_into,
     )
     from appliance.speech.wearer_profile import ProfileError, check_wearer_name, write_profile
@@ -103,7 +111,9 @@ def cmd_enroll(args: argparse.Namespace) -> int:
         leds = open_led_progress(args.config)
         if leds is not None:
             sinks.append(leds)
-    heard = take_judge(args.config)
+    pipeline = default_pipeline(args.config)
+    runs = TakeRuns(pipeline) if pipeline is not None and pipeline.engine == "whisper" else None
+    heard = pipeline_judge(runs) if runs is not None else generic_judge()
     from appliance.speech.enrollment_headset import HeadsetUnavailable
 
     try:
@@ -116,8 +126,16 @@ def cmd_enroll(args: argparse.Namespace) -> int:
     if finish is not None:
         finish()
     try:
-        adapted, report, _ = adapt_session(session, name)
-        templates = _default_engine_report(args.config, session, report)
+        adapted = templates = None
+        if runs is None or args.embedding_model:
+            adapted, report, _ = adapt_session(session, name)
+        else:
+            report = session_report(session, name)
+        if runs is not None:
+            templates = whisper_profile(runs, session, report)
+        elif pipeline is not None:
+            report["held_back_default"] = score_default_engine(
+                TakeRuns(pipeline), session, set(report["held_back"]))
         profile = write_profile(profiles_dir, name, lambda folder: write_into(
             folder, session, adapted, report, templates))
     except (EnrollmentError, CommandModelError, AnchorBankError, ProfileError) as exc:
@@ -127,67 +145,35 @@ def cmd_enroll(args: argparse.Namespace) -> int:
     return 0
 
 
-def _default_engine_report(config: str | None, session: Any, report: dict[str, Any]
-                           ) -> Any:
-    """The configured generic engine on the held-back takes (``held_back_default``); when it
-    is whisper, also with templates of the other takes (``held_back_default_profile``), and
-    the profile's templates of every take are returned. When the engine cannot run, this is
-    logged and the profile is still made without those rows."""
-    from appliance.speech.pipeline import SpeechPipeline
-    from appliance.speech.recognizer import EngineUnavailable
-    from appliance.speech.wearer_enroll import (
-        score_default_engine,
-        take_states,
-        whisper_templates,
-    )
-
-    try:
-        pipeline = SpeechPipeline.from_config(config, wearer="")
-    except EngineUnavailable as exc:
-        log.warning("enroll: the default engine cannot score the held-back takes: %s", exc)
-        return None
-    held = set(report["held_back"])
-    report["held_back_default"] = score_default_engine(pipeline, session, held)
-    if pipeline.engine != "whisper":
-        return None
-    recognizer: Any = pipeline.recognizer  # engine_whisper.WhisperRecognizer
-    states = take_states(pipeline, session)
-    sha = recognizer.model.weights_sha256
-    recognizer.templates = whisper_templates(session, states, sha, frozenset(held))
-    report["held_back_default_profile"] = score_default_engine(pipeline, session, held)
-    recognizer.templates = None
-    return whisper_templates(session, states, sha)
-
-
-def take_judge(config: str | None) -> Any:
-    """The take check's "sounded like another command": the configured default engine when
-    it is whisper (it hears the wearer's voice as the appliance will), else the generic
-    embedding model. With the embedding judge, held-out voices lost right takes: 4 of 23
-    commands of Flite kal16, which Whisper hears without an error (docs/wearers.md)."""
+def default_pipeline(config: str | None) -> Any:
+    """The configured generic engine's pipeline (no wearer): it checks the takes when it is
+    whisper, and scores the held-back takes. None (logged) when it cannot run: the profile
+    is still made, from the embedding model alone."""
     from appliance.speech.pipeline import SpeechPipeline
     from appliance.speech.recognizer import EngineUnavailable
 
     try:
-        pipeline = SpeechPipeline.from_config(config, wearer="")
+        return SpeechPipeline.from_config(config, wearer="")
     except EngineUnavailable as exc:
-        log.warning("enroll: the default engine cannot check takes: %s", exc)
-        return generic_judge()
-    if pipeline.engine != "whisper":
-        return generic_judge()
-    return pipeline_judge(pipeline)
+        log.warning("enroll: the default engine cannot run (%s): takes are checked by the "
+                    "generic embedding model and the profile has no Whisper templates", exc)
+        return None
 
 
-def pipeline_judge(pipeline: Any) -> Any:
-    """(class, confidence) of a take by the whole pipeline: "wake:<intent>" when exactly one
-    command fired, with its event confidence (for whisper exp(mean token log p), so the
+def pipeline_judge(runs: Any) -> Any:
+    """The take check's "sounded like another command", by the configured default engine
+    when it is whisper (it hears the wearer's voice as the appliance will; the generic
+    embedding model threw away right takes of held-out voices, 4 of 23 commands of Flite
+    kal16, docs/wearers.md). ``runs``: a ``wearer_enroll.TakeRuns``, which keeps each run
+    for the report and the templates. (class, confidence): "wake:<intent>" when exactly
+    one command fired, with its event confidence (for whisper exp(mean token log p), so the
     check's 0.9 means a mean log p of -0.1 or better), else ("none", 0)."""
-    from appliance.speech.wearer_enroll import take_events
 
     def heard(samples: Any) -> tuple[str, float]:
-        fired = [e for e in take_events(pipeline, samples) if e.intent]
+        fired = runs.run(samples).fired
         if len(fired) != 1:
             return "none", 0.0
-        return f"wake:{fired[0].intent}", float(fired[0].confidence)
+        return f"wake:{fired[0][0]}", fired[0][1]
 
     return heard
 

@@ -6,7 +6,9 @@ Layout (``NAME`` is a symlink; the folder it points to is never changed after it
       NAME -> .NAME.20261217T180000-1a2b3c       the profile in use
       .NAME.20261217T180000-1a2b3c/
         profile.json      format, wearer, when, the sha256 of every other file
-        model/            the adapted command model (command_model.{npz,json})
+        model/            the embedding engine's adapted command model (command_model.{npz,json});
+                          only when that engine was configured at enrollment, or asked for
+        whisper_templates.npz   the whisper engine's templates of the takes (wearer_templates)
         takes/            the enrollment takes (WAV) and takes.csv
         report.json       before/after figures on the wearer's held-back takes
 
@@ -62,6 +64,12 @@ class WearerProfile:
         return self.path / MODEL_DIR
 
     @property
+    def has_model(self) -> bool:
+        """Whether the embedding engine's adapted model is part of this profile (a profile
+        made with the whisper engine has only its templates, unless asked for both)."""
+        return self.model_dir.is_dir()
+
+    @property
     def takes_dir(self) -> Path:
         return self.path / TAKES_DIR
 
@@ -115,11 +123,21 @@ def load_profile(profiles_dir: Path, name: str) -> WearerProfile:
         if _sha256(p) != digest:
             raise ProfileError(f"profile {link}: {rel} does not match its sha256 "
                                "(corrupt or altered)")
-    try:
-        load_command_model(folder / MODEL_DIR)
-    except CommandModelError as exc:
-        raise ProfileError(f"profile {link}: {exc}") from None
+    # Every listed file matched its sha256 above, so a part that is absent was never made.
+    _check_parts(folder, link)
+    if (folder / MODEL_DIR).is_dir():
+        try:
+            load_command_model(folder / MODEL_DIR)
+        except CommandModelError as exc:
+            raise ProfileError(f"profile {link}: {exc}") from None
     return WearerProfile(name, folder, meta)
+
+
+def _check_parts(folder: Path, shown: Path) -> None:
+    from appliance.speech.wearer_templates import TEMPLATES_FILE
+
+    if not (folder / MODEL_DIR).is_dir() and not (folder / TEMPLATES_FILE).is_file():
+        raise ProfileError(f"profile {shown} has neither an adapted model nor Whisper templates")
 
 
 def write_profile(profiles_dir: Path, name: str, build: Callable[[Path], dict[str, Any]]
@@ -137,6 +155,7 @@ def write_profile(profiles_dir: Path, name: str, build: Callable[[Path], dict[st
     partial.mkdir(mode=0o700)
     try:
         extra = build(partial)
+        _check_parts(partial, profiles_dir / name)
         files = {str(p.relative_to(partial)): _sha256(p) for p in _files(partial)}
         meta = {"format_version": PROFILE_FORMAT, "wearer": name,
                 "created_at": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),

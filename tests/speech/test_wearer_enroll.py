@@ -33,10 +33,47 @@ def enrolled(tmp_path_factory):
     profiles = root / "wearers"
     config = root / "exovoice.toml"
     config.write_text(f'[speech]\nprofiles_dir = "{profiles}"\n')
+    # Both parts: the whisper engine's templates and (asked for) the embedding model.
     rc = main(["enroll", "--wearer", "anna", "--from-dir", str(takes), "--takes", "1",
-               "--config", str(config), "--no-leds"])
+               "--config", str(config), "--no-leds", "--embedding-model"])
     assert rc == 0
     return root, profiles, config
+
+
+def test_with_the_whisper_engine_enrollment_makes_templates_only(enrolled, tmp_path, caplog,
+                                                                capsys):
+    """The default: no embedding model is fitted (it would cost a minute more on a Pi 4),
+    each take runs through Whisper once (the take check's run is kept), the embedding engine
+    refuses such a profile with a logged reason, and whisper runs with its templates."""
+    from appliance.speech.pipeline import SpeechPipeline
+    from appliance.speech.wearer_profile import load_profile
+
+    root, _, _ = enrolled
+    profiles = tmp_path / "wearers"
+    config = tmp_path / "exovoice.toml"
+    config.write_text(f'[speech]\nprofiles_dir = "{profiles}"\nwearer = "ben"\n')
+    assert main(["enroll", "--wearer", "ben", "--from-dir", str(root / "takes"), "--takes",
+                 "1", "--config", str(config), "--no-leds"]) == 0
+    out = capsys.readouterr().out
+    assert "default engine (whisper)" in out and "embedding model" not in out
+    profile = load_profile(profiles, "ben")
+    assert not profile.has_model and not (profile.path / "model").exists()
+    report = json.loads((profile.path / "report.json").read_text())
+    assert "held_back_adapted" not in report
+    assert report["held_back_default_profile"]["commands"] >= 5
+    # Every take ran once: the command takes during the check, the rest after it.
+    negatives = sum(1 for p in (profile.path / "takes").glob("neg*.wav"))
+    assert report["cpu_s"]["templates_take_runs"] == negatives
+    assert 0 < report["cpu_s"]["templates"] == report["cpu_s"]["total"]
+    with caplog.at_level(logging.WARNING, logger="appliance.speech.pipeline"):
+        embedding = SpeechPipeline.from_config(config, engine="embedding", wearer="ben")
+    assert embedding.engine == "embedding" and embedding.config.wearer == ""
+    assert embedding.config.command_model_dir is None
+    assert any("no adapted model for the embedding engine" in r.getMessage()
+               for r in caplog.records)
+    whisper = SpeechPipeline.from_config(config)
+    assert whisper.config.wearer == "ben"
+    assert whisper.recognizer.templates is not None  # type: ignore[attr-defined]
 
 
 def test_enroll_writes_a_private_checked_profile_with_a_report(enrolled, capsys):
@@ -74,7 +111,8 @@ def test_wearer_list_shows_the_profile_and_its_figures(enrolled, capsys):
     _, _, config = enrolled
     assert main(["wearer", "list", "--config", str(config)]) == 0
     out = capsys.readouterr().out
-    assert out.startswith("anna: ") and "held-back commands heard generic" in out
+    assert out.startswith("anna: ") and "held-back commands heard by the default engine" in out
+    assert "embedding model generic" in out
 
 
 def test_eval_speech_with_the_wearer_uses_the_profile(enrolled, tmp_path, capsys):

@@ -104,3 +104,29 @@ def test_delete_removes_link_folder_and_recordings(tmp_path):
 def test_missing_profile_says_how_to_make_one(tmp_path):
     with pytest.raises(ProfileError, match="exovoice enroll --wearer carl"):
         load_profile(tmp_path, "carl")
+
+
+def test_a_profile_with_neither_a_model_nor_templates_is_refused(tmp_path):
+    """Every listed file can match its sha256 and the profile still adapt nothing."""
+    def empty(folder: Path) -> dict:
+        (folder / "takes").mkdir()
+        (folder / "takes" / "takes.csv").write_text("wav,key,label\n")
+        (folder / "report.json").write_text("{}\n")
+        return {"report": {"takes": 0}}
+
+    with pytest.raises(ProfileError, match="neither an adapted model nor Whisper templates"):
+        write_profile(tmp_path, "anna", empty)  # checked before it is put in use
+    with pytest.raises(ProfileError, match="no profile for wearer"):
+        load_profile(tmp_path, "anna")
+
+
+def test_a_profile_with_templates_only_loads_without_a_model(tmp_path):
+    from appliance.speech.wearer_templates import TEMPLATES_FILE
+
+    def templates_only(folder: Path) -> dict:
+        (folder / TEMPLATES_FILE).write_bytes(b"checked by wearer_templates when loaded")
+        (folder / "report.json").write_text("{}\n")
+        return {"report": {"takes": 0}}
+
+    write_profile(tmp_path, "anna", templates_only)
+    assert not load_profile(tmp_path, "anna").has_model

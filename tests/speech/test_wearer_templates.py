@@ -159,13 +159,19 @@ def test_with_whisper_the_default_engine_judges_whether_a_take_is_another_comman
     from appliance.speech.capture import read_wav
     from appliance.speech.enrollment import OTHER_COMMAND_P, Step, check_take
     from appliance.speech.wearer_cli import pipeline_judge
+    from appliance.speech.wearer_enroll import TakeRuns
     from tests.speech.speech_helpers import DEMO_DIR
 
-    judge = pipeline_judge(whisper_pipeline)
+    runs = TakeRuns(whisper_pipeline)
+    judge = pipeline_judge(runs)
     stop = read_wav(DEMO_DIR / "06_stop.wav")
     label, p = judge(stop)
     assert label == "wake:stop" and 0.0 < p <= 1.0
     assert judge(np.zeros(16000, np.int16)) == ("none", 0.0)
+    # The run is kept for the report and the templates: the same audio is not run again.
+    assert runs.computed == 2
+    assert judge(stop.copy()) == (label, p) and runs.computed == 2
+    assert runs.run(stop).states is not None and runs.run(stop).states.shape[1] == 384
     prompted_stand = Step("cmd01-stand", "command", "robot, stand up", "wake:stand")
     verdict = check_take(stop, prompted_stand, noise_floor_db=None, heard=judge)
     assert verdict.ok is (p < OTHER_COMMAND_P)
@@ -173,3 +179,17 @@ def test_with_whisper_the_default_engine_judges_whether_a_take_is_another_comman
         assert verdict.reason == "sounded like stop"
     prompted_stop = Step("cmd03-stop", "command", "robot, stop", "wake:stop")
     assert check_take(stop, prompted_stop, noise_floor_db=None, heard=judge).ok
+
+
+def test_take_runs_refuse_a_pipeline_with_templates(whisper_pipeline):
+    """The kept runs are the generic engine's: with templates set they would be another
+    engine's answers, so a run then is an error, not a silent mix."""
+    from appliance.speech.wearer_enroll import TakeRuns
+
+    runs = TakeRuns(whisper_pipeline)
+    whisper_pipeline.recognizer.templates = object()
+    try:
+        with pytest.raises(RuntimeError, match="templates set"):
+            runs.run(np.zeros(16000, np.int16))
+    finally:
+        whisper_pipeline.recognizer.templates = None
