@@ -24,7 +24,9 @@ speech-noise-change: $(STAMP)
 #   make train-speech      regenerate the synthetic training set and the model, from scratch
 #   make speech-anchor-bank  the training voices' clips that wearer adaptation fits against
 #   make wearer-bench      enroll each held-out voice from separate takes, score before/after
-.PHONY: speech-tts-deps train-speech speech-anchor-bank wearer-bench
+#   make voice-bank        the whisper engine's bank of training voices' takes (voice_bank.py;
+#                          about 3 min here; prints the sha256 to pin in voice_bank.py)
+.PHONY: speech-tts-deps train-speech speech-anchor-bank wearer-bench voice-bank
 
 speech-tts-deps:
 	sed -i 's/^Components: main$$/Components: main contrib non-free/' \
@@ -42,6 +44,9 @@ train-speech: $(STAMP)
 
 speech-anchor-bank: $(STAMP)
 	$(PY) -m appliance.speech.training.anchor_bank
+
+voice-bank: $(STAMP)
+	$(PY) -m appliance.speech.voice_bank
 
 wearer-bench: $(STAMP)
 	test -f out/speech_evalset/heldout/manifest.csv || \

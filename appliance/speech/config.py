@@ -56,6 +56,9 @@ class SpeechConfig:
     #: The whisper engine's model folder; None: the int8 copy, else the wheel's float file.
     #: Either way its files must match the pins in whisper_model.py.
     whisper_model_dir: Path | None = None
+    #: Without a wearer profile, other voices' takes are the whisper engine's second opinion
+    #: for an utterance it was unsure of (voice_bank.py). False: Whisper alone.
+    whisper_voice_bank: bool = True
     input_device: str = ""  # substring of the PortAudio device name; "" = default input
     #: The active wearer's profile (``exovoice enroll``); "" = the generic model.
     wearer: str = ""
@@ -183,6 +186,7 @@ def parse_speech_config(table: Any, source: str | None = None) -> SpeechConfig:
         vosk_model=vosk_model,
         command_model_dir=_path(s, "command_model_dir", None, base),
         whisper_model_dir=_path(s, "whisper_model_dir", None, base),
+        whisper_voice_bank=s.boolean("whisper_voice_bank", d.whisper_voice_bank),
         input_device=s.string("input_device", d.input_device),
         wearer=_wearer(s),
         profiles_dir=_path(s, "profiles_dir", d.profiles_dir, base) or d.profiles_dir,

@@ -31,7 +31,8 @@ import numpy as np
 from appliance.speech.capture import FRAME_DURATION_S
 from appliance.speech.grammar import CommandVocabulary, normalize_words
 from appliance.speech.recognizer import EngineUnavailable, Transcript, Word
-from appliance.speech.wearer_templates import WearerTemplates
+from appliance.speech.voice_bank import RULE as VOICE_BANK_RULE
+from appliance.speech.wearer_templates import WEARER_RULE, MatchRule, WearerTemplates
 from appliance.speech.whisper_model import WhisperModel, WhisperResult, WhisperUnavailable
 
 log = logging.getLogger(__name__)
@@ -106,7 +107,8 @@ class WhisperRecognizer:
 
     def __init__(self, vocab: CommandVocabulary, model_dir: Path | None = None,
                  *, model: WhisperModel | None = None,
-                 templates: WearerTemplates | None = None) -> None:
+                 templates: WearerTemplates | None = None,
+                 voice_bank: WearerTemplates | None = None) -> None:
         try:
             self.model = model if model is not None else WhisperModel(model_dir)
         except WhisperUnavailable as exc:
@@ -117,6 +119,8 @@ class WhisperRecognizer:
         self.vocab = dataclasses.replace(vocab, garbage=(*vocab.garbage, OTHER_TOKEN))
         #: The wearer's takes (a profile), the second opinion for what Whisper left unsure.
         self.templates = templates
+        #: Other voices' takes (``voice_bank``): the second opinion without a profile.
+        self.voice_bank = voice_bank
         self._phrases = set(vocab.phrases)
         self.wake_words = tuple(vocab.wake_word.split())
         self._skip_words = frozenset(self.wake_words) | frozenset(vocab.fillers)
@@ -278,19 +282,31 @@ class WhisperRecognizer:
         after = self._said_after_wake([w.text for w in words])
         return after is not None and " ".join(after) in self._phrases
 
-    def _rescue(self, result: WhisperResult, words: tuple[Word, ...]) -> tuple[Word, ...]:
-        """The wearer's nearest take, when Whisper was unsure and the take is clearly
-        nearer than every other command's and every negative (wearer_templates)."""
-        assert self.templates is not None
+    def _second_opinion(self, result: WhisperResult, words: tuple[Word, ...]
+                        ) -> tuple[Word, ...]:
+        """For an utterance without a command: the wearer's takes when a profile is active,
+        else other voices' takes (``voice_bank``), and those only when Whisper wrote the
+        wake word (without it nothing may fire)."""
+        if self.templates is not None:
+            return self._rescue(result, words, self.templates, WEARER_RULE, "the wearer's")
+        if self.voice_bank is not None and self._last_wake(normalize_words(result.text)) >= 0:
+            return self._rescue(result, words, self.voice_bank, VOICE_BANK_RULE,
+                                "another voice's")
+        return words
+
+    def _rescue(self, result: WhisperResult, words: tuple[Word, ...], bank: WearerTemplates,
+                rule: MatchRule, whose: str) -> tuple[Word, ...]:
+        """The nearest take, when Whisper was unsure and the take is clearly nearer than
+        every other command's and every negative (wearer_templates, voice_bank)."""
         if result.encoded is None or (result.text and result.avg_logprob > RESCUE_MAX_LOGPROB):
             return words
-        match = self.templates.match(result.encoded)
+        match = bank.match(result.encoded)
         if match is None:
             return words
-        how = (f"the wearer's take {match.phrase!r} is nearest (DTW {match.distance:.3f}, "
+        how = (f"{whose} take {match.phrase!r} is nearest (DTW {match.distance:.3f}, "
                f"{match.margin:.3f} before another command, {match.negative_margin:.3f} "
                "before a negative)")
-        if not match.accepted:
+        if not match.accepted_by(rule):
             log.debug("speech: whisper wrote %r; %s: not clear enough, nothing", result.text,
                       how)
             return words
@@ -328,8 +344,8 @@ class WhisperRecognizer:
         result = self._decode()
         self.last_result = result
         words = self._words(result)
-        if self.templates is not None and not self._has_command(words):
-            words = self._rescue(result, words)
+        if not self._has_command(words):
+            words = self._second_opinion(result, words)
         if words and OTHER_TOKEN in (w.text for w in words):
             log.info("speech: whisper wrote %r (mean log p %.2f): words that are no command",
                      result.text, result.avg_logprob)

@@ -158,6 +158,25 @@ def _load_templates(cfg: SpeechConfig, path: Path | None, intents: Iterable[str]
     return cfg, templates
 
 
+def _load_voice_bank(cfg: SpeechConfig, intents: Iterable[str]) -> WearerTemplates | None:
+    """Other voices' takes for the whisper engine without a profile. A damaged bank is an
+    ``EngineUnavailable`` (the voice process stays down and says why, as for damaged
+    weights); one made with other weights than the configured ones is logged and left out."""
+    if cfg.engine != "whisper" or not cfg.whisper_voice_bank:
+        return None
+    from appliance.speech.voice_bank import VoiceBankUnavailable, load_voice_bank
+    from appliance.speech.whisper_model import WhisperUnavailable, weights_sha256
+
+    try:
+        bank = load_voice_bank(weights_sha256(cfg.whisper_model_dir), intents)
+    except (VoiceBankUnavailable, WhisperUnavailable) as exc:
+        raise EngineUnavailable(str(exc)) from None
+    if bank is not None:
+        log.info("speech: the whisper engine with %d takes of other voices as its second "
+                 "opinion", len(bank.labels))
+    return bank
+
+
 class SpeechPipeline:
     def __init__(
         self, config: SpeechConfig, recognizer: Recognizer, vocab: CommandVocabulary,
@@ -220,10 +239,12 @@ class SpeechPipeline:
         vocab = CommandVocabulary.from_intents(dataset.intents, cfg.wake_word,
                                              max_words=max_words)
         cfg, templates = _load_templates(cfg, templates_path, dataset.intents, strict_wearer)
+        bank = _load_voice_bank(cfg, dataset.intents) if templates is None else None
         recognizer = create_recognizer(
             cfg.engine, vocab, models_dir=cfg.models_dir, vosk_model=cfg.vosk_model,
             pocketsphinx=cfg.pocketsphinx, command_model_dir=cfg.command_model_dir,
             whisper_model_dir=cfg.whisper_model_dir, whisper_templates=templates,
+            whisper_voice_bank=bank,
         )
         vocab = getattr(recognizer, "vocab", vocab)
         return cls(cfg, recognizer, vocab, parser)

@@ -74,8 +74,10 @@ def create_recognizer(
     vosk_model: str = "", pocketsphinx: PocketsphinxSettings | None = None,
     command_model_dir: Path | None = None, whisper_model_dir: Path | None = None,
     whisper_templates: WearerTemplates | None = None,
+    whisper_voice_bank: WearerTemplates | None = None,
 ) -> Recognizer:
-    """``whisper_templates``: a wearer's ``WearerTemplates`` for the whisper engine."""
+    """``whisper_templates``: a wearer's ``WearerTemplates`` for the whisper engine;
+    ``whisper_voice_bank``: other voices' (``voice_bank``), used without a wearer's."""
     if engine == "pocketsphinx":
         from appliance.speech.engine_pocketsphinx import PocketsphinxRecognizer
 
@@ -91,7 +93,8 @@ def create_recognizer(
     if engine == "whisper":
         from appliance.speech.engine_whisper import WhisperRecognizer
 
-        return WhisperRecognizer(vocab, whisper_model_dir, templates=whisper_templates)
+        return WhisperRecognizer(vocab, whisper_model_dir, templates=whisper_templates,
+                                 voice_bank=whisper_voice_bank)
     if engine == "vosk":
         from appliance.speech.engine_vosk import VoskRecognizer, resolve_vosk_model
 

@@ -26,13 +26,16 @@ import io
 import logging
 from collections.abc import Iterable, Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 log = logging.getLogger(__name__)
 
 TEMPLATES_FILE = "whisper_templates.npz"
-TEMPLATES_FORMAT = 1
+#: 2: the takes' frames concatenated (``frames`` + ``lengths``); 1 (still read): padded.
+TEMPLATES_FORMAT = 2
+MATCH_CHUNK = 32  # templates per DTW call: bounds the temporaries to a few MB
 NONE_LABEL = "none"
 MIN_FRAMES = 5  # 100 ms of encoder states: shorter is no word
 MAX_FRAMES = 400  # 8 s, the engine's utterance cap
@@ -52,6 +55,20 @@ class TemplatesError(RuntimeError):
 
 
 @dataclasses.dataclass(frozen=True)
+class MatchRule:
+    """When a match is clear enough to act on: the nearest command take at most
+    ``max_distance`` away, the nearest take of another command ``min_margin`` farther, the
+    nearest negative take ``min_negative_margin`` farther."""
+
+    max_distance: float
+    min_margin: float
+    min_negative_margin: float
+
+
+WEARER_RULE = MatchRule(MAX_DISTANCE, MIN_MARGIN, MIN_NEGATIVE_MARGIN)
+
+
+@dataclasses.dataclass(frozen=True)
 class TemplateMatch:
     intent: str
     phrase: str  # what the nearest take said ("robot, stand up")
@@ -59,10 +76,23 @@ class TemplateMatch:
     margin: float  # to the nearest take of another command
     negative_margin: float  # to the nearest negative take (inf without negatives)
 
+    def accepted_by(self, rule: MatchRule) -> bool:
+        return (self.distance <= rule.max_distance and self.margin >= rule.min_margin
+                and self.negative_margin >= rule.min_negative_margin)
+
     @property
     def accepted(self) -> bool:
-        return (self.distance <= MAX_DISTANCE and self.margin >= MIN_MARGIN
-                and self.negative_margin >= MIN_NEGATIVE_MARGIN)
+        """By the wearer's rule."""
+        return self.accepted_by(WEARER_RULE)
+
+
+def pool_frames(x: np.ndarray, step: int) -> np.ndarray:
+    """The mean of every ``step`` consecutive frames (a trailing odd frame dropped): a bank
+    stored at 40 ms instead of 20 ms is half the size and a quarter of the DTW work."""
+    if step == 1:
+        return np.asarray(x, dtype=np.float32)
+    n = len(x) // step * step
+    return np.asarray(x[:n], dtype=np.float32).reshape(n // step, step, -1).mean(axis=1)
 
 
 def _unit_rows(x: np.ndarray) -> np.ndarray:
@@ -96,12 +126,35 @@ def dtw_costs(query: np.ndarray, bank: np.ndarray, lengths: np.ndarray) -> np.nd
     return np.asarray(end / (n + lengths), dtype=np.float64)
 
 
+def _stored_takes(z: Any, fmt: int) -> list[np.ndarray] | None:
+    """The takes of an open npz file of either format; None when the arrays do not fit."""
+    lengths = z["lengths"]
+    if lengths.ndim != 1 or len(lengths) == 0 or lengths.min() < 0:
+        return None
+    if fmt == 1:
+        bank = z["bank"]
+        if bank.ndim != 3 or len(bank) != len(lengths) or lengths.max() > bank.shape[1]:
+            return None
+        return [bank[i, : int(n)] for i, n in enumerate(lengths)]
+    frames = z["frames"]
+    ends = np.cumsum(lengths)
+    if frames.ndim != 2 or int(ends[-1]) != len(frames):
+        return None
+    return list(np.split(frames, ends[:-1]))
+
+
 class WearerTemplates:
-    """The wearer's takes as encoder-state sequences, with the intent each one said
-    (``"none"`` for the negatives)."""
+    """Takes as encoder-state sequences, with the intent each one said (``"none"`` for the
+    negatives): a wearer's (a profile), or other voices' (``voice_bank``).
+
+    ``frame_step``: the takes are stored pooled over this many encoder frames (1: 20 ms as
+    Whisper makes them), and a query is pooled the same way before it is matched."""
 
     def __init__(self, takes: Sequence[np.ndarray], labels: Sequence[str],
-                 phrases: Sequence[str], weights_sha256: str) -> None:
+                 phrases: Sequence[str], weights_sha256: str, frame_step: int = 1) -> None:
+        if frame_step not in (1, 2, 3, 4):
+            raise TemplatesError(f"templates: frame step {frame_step} is not 1 .. 4")
+        self.frame_step = frame_step
         if not takes or not (len(takes) == len(labels) == len(phrases)):
             raise TemplatesError("templates: no takes, or takes, labels and phrases differ "
                                  "in number")
@@ -123,6 +176,7 @@ class WearerTemplates:
         self.phrases = tuple(phrases)
         self.weights_sha256 = weights_sha256
         self._commands = sorted({lab for lab in self.labels if lab != NONE_LABEL})
+        self._by_length = np.argsort(self.lengths, kind="stable")
         as_array = np.array(self.labels)
         self._takes_of = {lab: np.flatnonzero(as_array == lab) for lab in set(self.labels)}
 
@@ -134,10 +188,12 @@ class WearerTemplates:
         """The nearest command take and its margins; None for too short an utterance or
         a bank with fewer than two commands (no margin can be measured)."""
         q = np.asarray(encoded, dtype=np.float32)
-        if q.ndim != 2 or q.shape[1] != self.bank.shape[2] or len(q) < MIN_FRAMES \
-                or len(self._commands) < 2:
+        if q.ndim != 2 or q.shape[1] != self.bank.shape[2] or len(self._commands) < 2:
             return None
-        costs = dtw_costs(q[:MAX_FRAMES], self.bank, self.lengths)
+        q = pool_frames(q[: MAX_FRAMES * self.frame_step], self.frame_step)
+        if len(q) < MIN_FRAMES:
+            return None
+        costs = self._costs(q)
         best = {lab: int(idx[np.argmin(costs[idx])]) for lab, idx in self._takes_of.items()}
         ranked = sorted(self._commands, key=lambda lab: costs[best[lab]])
         first, second = best[ranked[0]], best[ranked[1]]
@@ -146,11 +202,28 @@ class WearerTemplates:
         return TemplateMatch(ranked[0], self.phrases[first], d, float(costs[second]) - d,
                              negative - d)
 
+    def _costs(self, q: np.ndarray) -> np.ndarray:
+        """DTW cost to every take, in chunks of similar length (little padding, bounded
+        memory); a take more than twice as long or short as the query has no path (inf)
+        and is not computed."""
+        n = len(q)
+        costs = np.full(len(self.lengths), np.inf)
+        order = self._by_length
+        lengths = self.lengths[order]
+        order = order[(lengths < 2 * n) & (n < 2 * lengths)]
+        for start in range(0, len(order), MATCH_CHUNK):
+            idx = order[start : start + MATCH_CHUNK]
+            m = int(self.lengths[idx].max())
+            costs[idx] = dtw_costs(q, self.bank[idx, :m], self.lengths[idx])
+        return costs
+
     def save(self, path: Path) -> None:
         buf = io.BytesIO()
-        np.savez(buf, format=np.array(TEMPLATES_FORMAT), bank=self.bank, lengths=self.lengths,
+        frames = np.concatenate([self.bank[i, : int(n)] for i, n in enumerate(self.lengths)])
+        np.savez(buf, format=np.array(TEMPLATES_FORMAT), frames=frames, lengths=self.lengths,
                  labels=np.array(self.labels), phrases=np.array(self.phrases),
-                 weights_sha256=np.array(self.weights_sha256))
+                 weights_sha256=np.array(self.weights_sha256),
+                 frame_step=np.array(self.frame_step))
         path.write_bytes(buf.getvalue())
 
     @classmethod
@@ -160,28 +233,28 @@ class WearerTemplates:
         try:
             with np.load(path, allow_pickle=False) as z:
                 fmt = int(z["format"])
-                bank, lengths = z["bank"], z["lengths"]
+                takes = _stored_takes(z, fmt) if fmt in (1, TEMPLATES_FORMAT) else None
                 labels = [str(x) for x in z["labels"]]
                 phrases = [str(x) for x in z["phrases"]]
                 made_with = str(z["weights_sha256"])
+                # Files made before pooled banks existed have no step: 20 ms frames.
+                step = int(z["frame_step"]) if "frame_step" in z.files else 1
         except FileNotFoundError:
             raise TemplatesError(f"{path.name} missing") from None
         except (OSError, ValueError, KeyError, TypeError) as exc:
             raise TemplatesError(f"{path.name} unreadable ({exc})") from None
-        if fmt != TEMPLATES_FORMAT:
-            raise TemplatesError(f"{path.name} is format {fmt}, not {TEMPLATES_FORMAT}")
+        if fmt not in (1, TEMPLATES_FORMAT):
+            raise TemplatesError(f"{path.name} is format {fmt}, not 1 or {TEMPLATES_FORMAT}")
         if made_with != weights_sha256:
             raise TemplatesError(f"{path.name} was made with other Whisper weights "
                                  f"({made_with[:12]}..., running {weights_sha256[:12]}...): "
                                  "enroll the wearer again")
-        if bank.ndim != 3 or lengths.shape != (len(bank),) or lengths.max(initial=0) > \
-                bank.shape[1] or lengths.min(initial=0) < 0:
+        if takes is None or len(takes) != len(labels):
             raise TemplatesError(f"{path.name}: arrays of the wrong shape")
         known = set(intents) | {NONE_LABEL}
         if unknown := sorted(set(labels) - known):
             raise TemplatesError(f"{path.name}: labels that are no intent: {unknown}")
         try:
-            return cls([bank[i, : int(n)] for i, n in enumerate(lengths)], labels, phrases,
-                       made_with)
+            return cls(takes, labels, phrases, made_with, step)
         except TemplatesError as exc:
             raise TemplatesError(f"{path.name}: {exc}") from None

@@ -1,0 +1,123 @@
+"""Other voices' takes as the generic whisper engine's second opinion: the shipped bank, the
+refusals of a damaged one, and the engine's rule (only with the wake word, only when Whisper
+was unsure, never over a profile)."""
+
+from __future__ import annotations
+
+import json
+import logging
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from appliance.speech import voice_bank
+from appliance.speech.engine_whisper import WhisperRecognizer
+from appliance.speech.evalset import HELDOUT_VOICES, TUNE_VOICES
+from appliance.speech.recognizer import EngineUnavailable
+from appliance.speech.training.data import TRAIN_VOICES
+from appliance.speech.voice_bank import VoiceBankUnavailable, load_voice_bank
+from appliance.speech.wearer_templates import WearerTemplates, pool_frames
+from appliance.speech.whisper_model import WhisperResult, weights_sha256
+from tests.speech.test_wearer_templates import SHA, TemplatedModel, _heard, _seq, _templates
+from tests.speech.test_whisper_engine import _vocab
+
+INTENTS = ["maintain", "stand", "sit", "stop", "walk", "slow_down", "speed_up"]
+
+
+def test_the_shipped_bank_is_pinned_and_made_of_training_voices_only():
+    """Neither a tune voice (thresholds are chosen there) nor a held-out one (figures are
+    reported there) may be in the bank, or those figures would be a profile's."""
+    bank = load_voice_bank(weights_sha256(), INTENTS)
+    assert bank is not None and bank.frame_step == voice_bank.FRAME_STEP
+    assert set(bank.labels) == {*INTENTS, "none"} and len(bank.labels) >= 200
+    manifest = json.loads((voice_bank.BANK_DIR / voice_bank.MANIFEST_FILE).read_text())
+    assert manifest["sha256"] == voice_bank.BANK_SHA256
+    made_of = {m["voice"] for m in manifest["voices"]}
+    assert made_of == {f"{v.engine}:{v.name}" for v in voice_bank.VOICES}
+    train = {f"{v.engine}:{v.name}" for v in TRAIN_VOICES}
+    evaluated = {f"{v.engine}:{v.name}" for v in (*TUNE_VOICES, *HELDOUT_VOICES)}
+    assert made_of <= train and not made_of & evaluated
+
+
+def _copy(tmp_path: Path) -> Path:
+    folder = tmp_path / "bank"
+    shutil.copytree(voice_bank.BANK_DIR, folder)
+    return folder
+
+
+def test_a_missing_or_altered_bank_is_one_clear_error(tmp_path):
+    folder = _copy(tmp_path)
+    data = bytearray((folder / voice_bank.BANK_FILE).read_bytes())
+    data[len(data) // 2] ^= 0xFF
+    (folder / voice_bank.BANK_FILE).write_bytes(bytes(data))
+    with pytest.raises(VoiceBankUnavailable, match="does not match its sha256"):
+        load_voice_bank(weights_sha256(), INTENTS, folder)
+    (folder / voice_bank.BANK_FILE).unlink()
+    with pytest.raises(VoiceBankUnavailable, match=r"missing .*make voice-bank"):
+        load_voice_bank(weights_sha256(), INTENTS, folder)
+
+
+def test_a_damaged_bank_keeps_the_pipeline_from_starting(tmp_path, monkeypatch):
+    """As for damaged Whisper weights: the voice process does not start without it (and
+    the motion process holds); switching the bank off is a config choice, not a fallback."""
+    from appliance.speech.pipeline import SpeechPipeline
+
+    folder = _copy(tmp_path)
+    (folder / voice_bank.BANK_FILE).write_bytes(b"not the bank")
+    monkeypatch.setattr(voice_bank, "BANK_DIR", folder)
+    with pytest.raises(EngineUnavailable, match=r"voice bank .* does not match its sha256"):
+        SpeechPipeline.from_config(engine="whisper", wearer="")
+    config = tmp_path / "exovoice.toml"
+    config.write_text("[speech]\nwhisper_voice_bank = false\n")
+    pipe = SpeechPipeline.from_config(config, wearer="")
+    assert pipe.recognizer.voice_bank is None  # type: ignore[attr-defined]
+
+
+def test_a_bank_of_other_weights_is_left_out_and_logged(caplog):
+    with caplog.at_level(logging.WARNING, logger="appliance.speech.voice_bank"):
+        assert load_voice_bank("1" * 64, INTENTS) is None
+    assert any("other Whisper weights" in r.getMessage() for r in caplog.records)
+
+
+def test_a_pooled_bank_matches_a_query_at_its_own_frame_rate():
+    seqs = [_seq(10, 60), _seq(20, 60), _seq(30, 60)]
+    pooled = WearerTemplates([pool_frames(s, 2) for s in seqs], ["stand", "stop", "none"],
+                             ["robot, stand up", "robot, stop", "robot, hello"], SHA, 2)
+    m = pooled.match(seqs[0] + 0.01)  # a 20 ms query: pooled before matching
+    assert m is not None and m.intent == "stand" and m.distance < 0.01
+
+
+def _bank_engine(text: str, logprob: float, encoded: np.ndarray | None,
+                 templates: WearerTemplates | None = None) -> WhisperRecognizer:
+    model = TemplatedModel(WhisperResult(text, "", logprob, 0.01, (), encoded))
+    return WhisperRecognizer(_vocab(), model=model, templates=templates,  # type: ignore[arg-type]
+                             voice_bank=_templates())
+
+
+def test_the_bank_speaks_only_after_the_wake_word_and_when_whisper_was_unsure(caplog):
+    near_stand = _seq(10) + 0.01
+    with caplog.at_level(logging.INFO, logger="appliance.speech.engine_whisper"):
+        assert _heard(_bank_engine("Robot, sand op.", -1.4, near_stand)) == \
+            ["robot", "stand", "up"]
+    assert any("another voice's take" in r.getMessage() and "taken as stand" in r.getMessage()
+               for r in caplog.records)
+    # No wake word in what Whisper wrote (or nothing written): nothing may fire.
+    assert _heard(_bank_engine("Sand op.", -1.4, near_stand)) == []
+    assert _heard(_bank_engine("", 0.0, near_stand)) == []
+    # Sure of a text that is no command: what was said.
+    assert _heard(_bank_engine("Robot, sandwich.", -0.2, near_stand))[:1] == ["robot"]
+    assert "stand" not in _heard(_bank_engine("Robot, sandwich.", -0.2, near_stand))
+    # A command Whisper heard stands.
+    assert _heard(_bank_engine("Robot, stop.", -0.2, near_stand)) == ["robot", "stop"]
+
+
+def test_with_a_profile_the_wearers_takes_replace_the_bank():
+    far_from_the_wearer = _seq(99)
+    wearer = WearerTemplates([_seq(50), _seq(60)], ["sit", "walk"],
+                             ["robot, sit down", "robot, walk"], SHA)
+    rec = _bank_engine("Robot, sand op.", -1.4, far_from_the_wearer, templates=wearer)
+    assert _heard(rec) == []  # the bank would not have matched either; nothing guessed
+    rec = _bank_engine("Robot, sand op.", -1.4, _seq(10) + 0.01, templates=wearer)
+    assert "stand" not in _heard(rec)  # the bank's stand take is not consulted
