@@ -285,10 +285,13 @@ class WhisperRecognizer:
     def _second_opinion(self, result: WhisperResult, words: tuple[Word, ...]
                         ) -> tuple[Word, ...]:
         """For an utterance without a command: the wearer's takes when a profile is active,
-        else other voices' takes (``voice_bank``), and those only when Whisper wrote the
-        wake word (without it nothing may fire)."""
+        then other voices' takes (``voice_bank``) when they are loaded, those only when
+        Whisper wrote the wake word (without it nothing may fire). The pipeline loads the
+        bank only without a profile."""
         if self.templates is not None:
-            return self._rescue(result, words, self.templates, WEARER_RULE, "the wearer's")
+            rescued = self._rescue(result, words, self.templates, WEARER_RULE, "the wearer's")
+            if rescued is not words or self.voice_bank is None:
+                return rescued
         if self.voice_bank is not None and self._last_wake(normalize_words(result.text)) >= 0:
             return self._rescue(result, words, self.voice_bank, VOICE_BANK_RULE,
                                 "another voice's")

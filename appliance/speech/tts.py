@@ -113,7 +113,9 @@ def synthesize(voice: Voice, text: str, tmp: Path) -> np.ndarray:
         effects += ["pitch", str(int((voice.pitch - 50) * 8))]  # +-400 cents over 0..99
     if effects:
         varied = tmp / f"tts-{voice.engine}-fx.wav"
-        subprocess.run(["sox", str(out), str(varied), *effects], check=True,
+        # -R: repeatable dither, so that a voice says a text the same way every run (the
+        # voice bank and the training set are rebuilt bit for bit from their seeds).
+        subprocess.run(["sox", "-R", str(out), str(varied), *effects], check=True,
                        capture_output=True)
         out = varied
     return read_wav(out)
