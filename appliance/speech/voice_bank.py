@@ -46,7 +46,7 @@ BANK_DIR = Path(__file__).resolve().parent / "data" / "whisper_voice_bank"
 BANK_FILE = "voice_bank.npz"
 MANIFEST_FILE = "voice_bank.json"
 #: The shipped bank's sha256: a missing, altered or other bank is an error at start.
-BANK_SHA256 = "d1242ee190d55ef18dbb692b738cfc881dd3b820be32b3d543bd8ce9161fefa0"
+BANK_SHA256 = "cf6dce9060d80098225de058de034b15fb82816229c2e3051acd22b7b020fb80"
 FRAME_STEP = 2
 SEED_BASE = 300  # + the voice's index; enrollment benchmarks use 100 + / 200 +
 #: Training voices only (appliance.speech.training.data.TRAIN_VOICES): two MBROLA English
