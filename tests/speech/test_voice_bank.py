@@ -113,11 +113,18 @@ def test_the_bank_speaks_only_after_the_wake_word_and_when_whisper_was_unsure(ca
     assert _heard(_bank_engine("Robot, stop.", -0.2, near_stand)) == ["robot", "stop"]
 
 
-def test_with_a_profile_the_wearers_takes_replace_the_bank():
-    far_from_the_wearer = _seq(99)
-    wearer = WearerTemplates([_seq(50), _seq(60)], ["sit", "walk"],
-                             ["robot, sit down", "robot, walk"], SHA)
-    rec = _bank_engine("Robot, sand op.", -1.4, far_from_the_wearer, templates=wearer)
-    assert _heard(rec) == []  # the bank would not have matched either; nothing guessed
-    rec = _bank_engine("Robot, sand op.", -1.4, _seq(10) + 0.01, templates=wearer)
-    assert "stand" not in _heard(rec)  # the bank's stand take is not consulted
+def test_the_wearers_takes_speak_first_and_the_bank_for_the_rest(caplog):
+    """With both loaded, a match to the wearer's own takes wins; only an utterance the
+    wearer's takes left alone reaches the bank."""
+    wearer = WearerTemplates([_seq(50), _seq(60), _seq(70)], ["sit", "walk", "none"],
+                             ["robot, sit down", "robot, walk", "robot, hello"], SHA)
+    near_wearers_sit = _seq(50) + 0.01
+    with caplog.at_level(logging.INFO, logger="appliance.speech.engine_whisper"):
+        assert _heard(_bank_engine("Robot, sand op.", -1.4, near_wearers_sit,
+                                   templates=wearer)) == ["robot", "sit", "down"]
+    assert any("the wearer's take" in r.getMessage() for r in caplog.records)
+    # Far from the wearer's takes, near the bank's stand: the bank speaks.
+    assert _heard(_bank_engine("Robot, sand op.", -1.4, _seq(10) + 0.01,
+                               templates=wearer)) == ["robot", "stand", "up"]
+    # Far from both: nothing is guessed.
+    assert _heard(_bank_engine("Robot, sand op.", -1.4, _seq(99), templates=wearer)) == []
