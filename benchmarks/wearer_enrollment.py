@@ -35,9 +35,7 @@ from appliance.speech.enrollment_synth import parse_voice, write_synthetic_takes
 from appliance.speech.evalset import HELDOUT_VOICES, TUNE_VOICES
 from appliance.speech.evaluation import evaluate, read_manifest
 from appliance.speech.evaluation_runner import FileEvaluator
-from appliance.speech.nlu import default_dataset_path, load_dataset
 from appliance.speech.pipeline import SpeechPipeline
-from appliance.speech.voice_bank import load_voice_bank
 from appliance.speech.wearer_cli import generic_judge, pipeline_judge
 from appliance.speech.wearer_enroll import (
     TakeRuns,
@@ -47,7 +45,6 @@ from appliance.speech.wearer_enroll import (
     write_into,
 )
 from appliance.speech.wearer_profile import write_profile
-from appliance.speech.whisper_model import weights_sha256
 
 NEAR_MISS = "distractor_after_wake"
 NO_WAKE = "distractor_speech"
@@ -58,9 +55,9 @@ ENGINES = {
     "fusion+profile": {"engine": "fusion", "strict_wearer": True},
     "whisper": {"engine": "whisper", "wearer": ""},
     "whisper+profile": {"engine": "whisper", "strict_wearer": True},
-    # The wearer's takes first, then other voices' (the pipeline itself loads the bank only
-    # without a profile): measured to choose between the two.
-    "whisper+profile+bank": {"engine": "whisper", "strict_wearer": True},
+    # The wearer's takes alone, without the other voices' bank that the pipeline adds
+    # after them: what a profile was before the bank (docs/wearers.md compares the two).
+    "whisper+profile-bank": {"engine": "whisper", "strict_wearer": True},
 }
 
 
@@ -164,7 +161,6 @@ def main() -> int:
         # for the engines that run it.
         template_maker = SpeechPipeline.from_config(cfg_path, engine="whisper", wearer="") \
             if any(e.startswith("whisper") for e in engines) else None
-        bank = load_voice_bank(weights_sha256(), load_dataset(default_dataset_path()).intents)
         needs_model = any(ENGINES[e]["engine"] in ("embedding", "fusion") for e in engines
                           if ENGINES[e].get("strict_wearer"))
         for i, v in enumerate(voices):
@@ -206,8 +202,8 @@ def main() -> int:
             for name in engines:
                 kwargs = {"wearer": f"w{i}", **ENGINES[name]}
                 pipe = SpeechPipeline.from_config(cfg_path, **kwargs)  # type: ignore[arg-type]
-                if name.endswith("+bank"):
-                    pipe.recognizer.voice_bank = bank  # type: ignore[attr-defined]
+                if name.endswith("-bank"):
+                    pipe.recognizer.voice_bank = None  # type: ignore[attr-defined]
                 res[name] = score(pipe, voice_rows)
             results[label] = res
             print(f"\n{label} ({len(voice_rows)} files): enrollment refused "

@@ -286,8 +286,7 @@ class WhisperRecognizer:
                         ) -> tuple[Word, ...]:
         """For an utterance without a command: the wearer's takes when a profile is active,
         then other voices' takes (``voice_bank``) when they are loaded, those only when
-        Whisper wrote the wake word (without it nothing may fire). The pipeline loads the
-        bank only without a profile."""
+        Whisper wrote the wake word (without it nothing may fire)."""
         if self.templates is not None:
             rescued = self._rescue(result, words, self.templates, WEARER_RULE, "the wearer's")
             if rescued is not words or self.voice_bank is None:

@@ -239,7 +239,9 @@ class SpeechPipeline:
         vocab = CommandVocabulary.from_intents(dataset.intents, cfg.wake_word,
                                              max_words=max_words)
         cfg, templates = _load_templates(cfg, templates_path, dataset.intents, strict_wearer)
-        bank = _load_voice_bank(cfg, dataset.intents) if templates is None else None
+        # With a profile too: the wearer's takes first, the bank for what they leave alone
+        # (on the tune voices never worse than either alone, docs/wearers.md).
+        bank = _load_voice_bank(cfg, dataset.intents)
         recognizer = create_recognizer(
             cfg.engine, vocab, models_dir=cfg.models_dir, vosk_model=cfg.vosk_model,
             pocketsphinx=cfg.pocketsphinx, command_model_dir=cfg.command_model_dir,

@@ -161,6 +161,8 @@ def test_with_the_default_whisper_engine_the_profiles_templates_run(enrolled, tm
         pipe = SpeechPipeline.from_config(config)
     assert pipe.engine == "whisper" and pipe.config.wearer == "anna"
     assert pipe.recognizer.templates is not None  # type: ignore[attr-defined]
+    # Other voices' takes after the wearer's (docs/wearers.md).
+    assert pipe.recognizer.voice_bank is not None  # type: ignore[attr-defined]
     assert any("takes as templates" in r.getMessage() for r in caplog.records)
 
 
