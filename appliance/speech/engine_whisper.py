@@ -119,7 +119,7 @@ class WhisperRecognizer:
         self.vocab = dataclasses.replace(vocab, garbage=(*vocab.garbage, OTHER_TOKEN))
         #: The wearer's takes (a profile), the second opinion for what Whisper left unsure.
         self.templates = templates
-        #: Other voices' takes (``voice_bank``): the second opinion without a profile.
+        #: Other voices' takes (``voice_bank``): the second opinion after the wearer's.
         self.voice_bank = voice_bank
         self._phrases = set(vocab.phrases)
         self.wake_words = tuple(vocab.wake_word.split())

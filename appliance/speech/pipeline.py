@@ -159,7 +159,7 @@ def _load_templates(cfg: SpeechConfig, path: Path | None, intents: Iterable[str]
 
 
 def _load_voice_bank(cfg: SpeechConfig, intents: Iterable[str]) -> WearerTemplates | None:
-    """Other voices' takes for the whisper engine without a profile. A damaged bank is an
+    """Other voices' takes for the whisper engine (after a wearer's). A damaged bank is an
     ``EngineUnavailable`` (the voice process stays down and says why, as for damaged
     weights); one made with other weights than the configured ones is logged and left out."""
     if cfg.engine != "whisper" or not cfg.whisper_voice_bank:

@@ -77,7 +77,7 @@ def create_recognizer(
     whisper_voice_bank: WearerTemplates | None = None,
 ) -> Recognizer:
     """``whisper_templates``: a wearer's ``WearerTemplates`` for the whisper engine;
-    ``whisper_voice_bank``: other voices' (``voice_bank``), used without a wearer's."""
+    ``whisper_voice_bank``: other voices' (``voice_bank``), asked after a wearer's."""
     if engine == "pocketsphinx":
         from appliance.speech.engine_pocketsphinx import PocketsphinxRecognizer
 

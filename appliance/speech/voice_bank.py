@@ -11,7 +11,7 @@ pooled to 40 ms (half the size, a quarter of the DTW work of 20 ms frames).
 It speaks only for an utterance Whisper wrote with the wake word, without a command and
 unsure (the same -0.5 as a wearer's takes), under its own rule (``RULE``, chosen on the tune
 voices, docs/speech.md): without the wake word nothing may fire at all. With a wearer's
-profile the wearer's own takes replace it.
+profile the wearer's own takes are asked first, and the bank only about what they leave alone.
 
     python -m appliance.speech.voice_bank [--out DIR]     # make voice-bank: rebuild it
 """
