@@ -35,6 +35,7 @@ from appliance.speech.wearer_templates import (
     MIN_FRAMES,
     NONE_LABEL,
     MatchRule,
+    OtherWeightsError,
     TemplatesError,
     WearerTemplates,
     pool_frames,
@@ -88,14 +89,13 @@ def load_voice_bank(weights_sha256: str, intents: Iterable[str],
         raise VoiceBankUnavailable(f"Whisper voice bank {path} does not match its sha256 "
                                    "(corrupt or altered)")
     try:
-        bank = WearerTemplates.load(path, weights_sha256, intents)
+        return WearerTemplates.load(path, weights_sha256, intents)
+    except OtherWeightsError:
+        log.warning("speech: the voice bank was made with other Whisper weights than "
+                    "the ones configured; the whisper engine runs without it")
+        return None
     except TemplatesError as exc:
-        if "other Whisper weights" in str(exc):
-            log.warning("speech: the voice bank was made with other Whisper weights than "
-                        "the ones configured; the whisper engine runs without it")
-            return None
         raise VoiceBankUnavailable(f"Whisper voice bank: {exc}") from None
-    return bank
 
 
 def build(out_dir: Path) -> Path:

@@ -54,6 +54,10 @@ class TemplatesError(RuntimeError):
     """The templates file cannot be used: one line naming the reason."""
 
 
+class OtherWeightsError(TemplatesError):
+    """The file is sound but was made with other Whisper weights than the running ones."""
+
+
 @dataclasses.dataclass(frozen=True)
 class MatchRule:
     """When a match is clear enough to act on: the nearest command take at most
@@ -246,7 +250,7 @@ class WearerTemplates:
         if fmt not in (1, TEMPLATES_FORMAT):
             raise TemplatesError(f"{path.name} is format {fmt}, not 1 or {TEMPLATES_FORMAT}")
         if made_with != weights_sha256:
-            raise TemplatesError(f"{path.name} was made with other Whisper weights "
+            raise OtherWeightsError(f"{path.name} was made with other Whisper weights "
                                  f"({made_with[:12]}..., running {weights_sha256[:12]}...): "
                                  "enroll the wearer again")
         if takes is None or len(takes) != len(labels):
