@@ -5,8 +5,9 @@ separately from the test files, then score the voice's own evaluation files befo
                                            [--engines whisper,whisper+profile,...]
                                            [--takes-dir out/enroll_takes]
 
-Per voice and engine (default: the default engine, whisper, without and with the wearer's
-templates; also pocketsphinx, embedding, profile = the embedding engine with its adapted
+Per voice and engine (default: the default engine, whisper, with the voice bank, without and
+with the wearer's profile; whisper+profile-bank = the wearer's takes without the bank; also
+pocketsphinx, embedding, profile = the embedding engine with its adapted
 model, fusion+profile): IER clean / fan 5 dB / all commands, false activations without the
 wake word and of "robot + non-command"; the enrollment's own numbers (takes refused, flagged,
 the wearer's time the session would take with its fixed windows, adaptation CPU time), and
@@ -39,9 +40,7 @@ from appliance.speech.pipeline import SpeechPipeline
 from appliance.speech.wearer_cli import generic_judge, pipeline_judge
 from appliance.speech.wearer_enroll import (
     TakeRuns,
-    adapt_session,
-    session_report,
-    whisper_profile,
+    profile_parts,
     write_into,
 )
 from appliance.speech.wearer_profile import write_profile
@@ -177,17 +176,10 @@ def main() -> int:
             t0 = time.process_time()
             session = run_session(steps, FolderTakes(takes, steps), [], heard=judge)
             session_cpu_s = time.process_time() - t0
-            adapted, cpu_s, templates = None, 0.0, None
-            t0 = time.process_time()
-            if needs_model or not runs:
-                adapted, report, _ = adapt_session(session, f"w{i}")
-            else:
-                report = session_report(session, f"w{i}")
-            cpu_s = time.process_time() - t0
-            t0 = time.process_time()
-            if runs:
-                templates = whisper_profile(runs, session, report)
-            templates_cpu_s = time.process_time() - t0
+            adapted, report, templates = profile_parts(session, f"w{i}", runs,
+                                                       fit_model=needs_model)
+            templates_cpu_s = report["cpu_s"].get("templates", 0.0)
+            cpu_s = report["cpu_s"]["total"] - templates_cpu_s
             write_profile(profiles, f"w{i}", lambda f, s=session, a=adapted, r=report,
                           t=templates: write_into(f, s, a, r, t))
             enroll = {"refused": len(session.refused), "missing": session.missing,

@@ -72,11 +72,9 @@ def cmd_enroll(args: argparse.Namespace) -> int:
     from appliance.speech.wearer_enroll import (
         EnrollmentError,
         TakeRuns,
-        adapt_session,
+        profile_parts,
         score_default_engine,
-        session_report,
         summary_line,
-        whisper_profile,
         write_into,
     )
     from appliance.speech.wearer_profile import ProfileError, check_wearer_name, write_profile
@@ -126,14 +124,9 @@ def cmd_enroll(args: argparse.Namespace) -> int:
     if finish is not None:
         finish()
     try:
-        adapted = templates = None
-        if runs is None or args.embedding_model:
-            adapted, report, _ = adapt_session(session, name)
-        else:
-            report = session_report(session, name)
-        if runs is not None:
-            templates = whisper_profile(runs, session, report)
-        elif pipeline is not None:
+        adapted, report, templates = profile_parts(session, name, runs,
+                                                   fit_model=args.embedding_model)
+        if runs is None and pipeline is not None:
             report["held_back_default"] = score_default_engine(
                 TakeRuns(pipeline), session, set(report["held_back"]))
         profile = write_profile(profiles_dir, name, lambda folder: write_into(

@@ -293,6 +293,23 @@ def whisper_templates(session: Session, states: dict[str, np.ndarray], weights_s
         [texts.get(t.key, "") for t in kept], weights_sha256)
 
 
+def profile_parts(session: Session, wearer: str, runs: TakeRuns | None, *,
+                  fit_model: bool = False
+                  ) -> tuple[Adapted | None, dict[str, Any], WearerTemplates | None]:
+    """Everything after the session: the embedding model (``fit_model``, or when there are
+    no whisper runs to make templates from), else only the common report; then, with
+    ``runs`` of the whisper engine, its report rows and templates. ``report["cpu_s"]``
+    has the CPU time of each part."""
+    adapted = templates = None
+    if fit_model or runs is None:
+        adapted, report, _ = adapt_session(session, wearer)
+    else:
+        report = session_report(session, wearer)
+    if runs is not None:
+        templates = whisper_profile(runs, session, report)
+    return adapted, report, templates
+
+
 def write_into(folder: Path, session: Session, adapted: Adapted | None,
                report: dict[str, Any], templates: WearerTemplates | None = None
                ) -> dict[str, Any]:
