@@ -74,18 +74,16 @@ def _sha256(path: Path) -> str:
 
 
 def load_voice_bank(weights_sha256: str, intents: Iterable[str],
-                    directory: Path | None = None, pinned: str | None = None
-                    ) -> WearerTemplates | None:
+                    directory: Path | None = None) -> WearerTemplates | None:
     """The shipped bank, checked against its pin. None (logged) when it was made with other
     Whisper weights than the ones running (a configured ``whisper_model_dir``): the states
     of another model mean nothing, and the engine runs without it. A missing or altered
     file is a ``VoiceBankUnavailable``: the package is damaged."""
     path = (directory or BANK_DIR) / BANK_FILE
-    want = BANK_SHA256 if pinned is None else pinned
     if not path.is_file():
         raise VoiceBankUnavailable(f"Whisper voice bank {path} is missing (make voice-bank "
                                    "rebuilds it)")
-    if want and _sha256(path) != want:
+    if _sha256(path) != BANK_SHA256:
         raise VoiceBankUnavailable(f"Whisper voice bank {path} does not match its sha256 "
                                    "(corrupt or altered)")
     try:
