@@ -32,6 +32,7 @@ from appliance.speech.capture import FRAME_DURATION_S
 from appliance.speech.grammar import CommandVocabulary, normalize_words
 from appliance.speech.recognizer import EngineUnavailable, Transcript, Word
 from appliance.speech.voice_bank import RULE as VOICE_BANK_RULE
+from appliance.speech.voice_bank import SURE_RULE as VOICE_BANK_SURE_RULE
 from appliance.speech.wearer_templates import WEARER_RULE, MatchRule, WearerTemplates
 from appliance.speech.whisper_model import WhisperModel, WhisperResult, WhisperUnavailable
 
@@ -288,19 +289,23 @@ class WhisperRecognizer:
         then other voices' takes (``voice_bank``) when they are loaded, those only when
         Whisper wrote the wake word (without it nothing may fire)."""
         if self.templates is not None:
-            rescued = self._rescue(result, words, self.templates, WEARER_RULE, "the wearer's")
+            rescued = self._rescue(result, words, self.templates, "the wearer's", WEARER_RULE)
             if rescued is not words or self.voice_bank is None:
                 return rescued
         if self.voice_bank is not None and self._last_wake(normalize_words(result.text)) >= 0:
-            return self._rescue(result, words, self.voice_bank, VOICE_BANK_RULE,
-                                "another voice's")
+            return self._rescue(result, words, self.voice_bank, "another voice's",
+                                VOICE_BANK_RULE, VOICE_BANK_SURE_RULE)
         return words
 
     def _rescue(self, result: WhisperResult, words: tuple[Word, ...], bank: WearerTemplates,
-                rule: MatchRule, whose: str) -> tuple[Word, ...]:
-        """The nearest take, when Whisper was unsure and the take is clearly nearer than
-        every other command's and every negative (wearer_templates, voice_bank)."""
-        if result.encoded is None or (result.text and result.avg_logprob > RESCUE_MAX_LOGPROB):
+                whose: str, unsure_rule: MatchRule, sure_rule: MatchRule | None = None
+                ) -> tuple[Word, ...]:
+        """The nearest take, when it is clearly nearer than every other command's and every
+        negative: by ``unsure_rule`` when Whisper was unsure of what it wrote, by
+        ``sure_rule`` (none: never) when it was sure (wearer_templates, voice_bank)."""
+        sure = bool(result.text) and result.avg_logprob > RESCUE_MAX_LOGPROB
+        rule = sure_rule if sure else unsure_rule
+        if result.encoded is None or rule is None:
             return words
         match = bank.match(result.encoded)
         if match is None:

@@ -8,9 +8,10 @@ their "robot, stand up". The bank is the enrollment script said by eight of the 
 voices (never a tune or held-out voice, so both splits stay honest), each take's states
 pooled to 40 ms (half the size, a quarter of the DTW work of 20 ms frames).
 
-It speaks only for an utterance Whisper wrote with the wake word, without a command and
-unsure (the same -0.5 as a wearer's takes), under its own rule (``RULE``, chosen on the tune
-voices, docs/speech.md): without the wake word nothing may fire at all. With a wearer's
+It speaks only for an utterance Whisper wrote with the wake word and without a command: under
+its own rule (``RULE``, chosen on the tune voices, docs/speech.md) when Whisper was unsure
+(the same -0.5 as a wearer's takes), under a stricter one (``SURE_RULE``) when Whisper was
+sure of its wrong words. Without the wake word nothing may fire at all. With a wearer's
 profile the wearer's own takes are asked first, and the bank only about what they leave alone.
 
     python -m appliance.speech.voice_bank [--out DIR]     # make voice-bank: rebuild it
@@ -63,6 +64,15 @@ VOICES: tuple[Voice, ...] = (
 #: in the middle of those that rescued the most (distance 0.35-0.45 and margin 0 or 0.03
 #: all gave 21.9-22.1 % IER against 24.0 %; a negative margin under 0.07 fired on 26-34).
 RULE = MatchRule(max_distance=0.4, min_margin=0.03, min_negative_margin=0.07)
+#: For a text Whisper was sure of (mean log p above -0.5) that is no command: "robot, go to
+#: change." for "robot keep moving", "robot, start." for "robot stop". Sure texts are where
+#: the real near misses are ("robot, keep quiet", "robot, slowly does it"), so the nearest
+#: negative take must be farther. Chosen on the tune voices only, offline from the same
+#: cached run: a negative margin of 0.11-0.12 rescued 5-6 commands (clean IER 3.1 -> 1.2-1.9
+#: %) and fired on no more non-commands; 0.10 and under fired on "robot, stand by me" or
+#: "robot, keep quiet", 0.13 and over rescued 2 or none. 0.12 keeps the margin from those;
+#: every rescue was within 0.25, so the distance is held to 0.3 (0.3-0.4 were the same).
+SURE_RULE = MatchRule(max_distance=0.3, min_margin=0.03, min_negative_margin=0.12)
 
 
 class VoiceBankUnavailable(RuntimeError):

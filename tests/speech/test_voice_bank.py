@@ -1,6 +1,6 @@
 """Other voices' takes as the generic whisper engine's second opinion: the shipped bank, the
-refusals of a damaged one, and the engine's rule (only with the wake word, only when Whisper
-was unsure, never over a profile)."""
+refusals of a damaged one, and the engine's rules (only with the wake word, stricter over a
+text Whisper was sure of, after a profile's takes)."""
 
 from __future__ import annotations
 
@@ -96,7 +96,20 @@ def _bank_engine(text: str, logprob: float, encoded: np.ndarray | None,
                              voice_bank=_templates())
 
 
-def test_the_bank_speaks_only_after_the_wake_word_and_when_whisper_was_unsure(caplog):
+def _between_the_rules() -> np.ndarray:
+    """An utterance between the bank's stand take and its negative, near enough to the
+    negative that the unsure rule takes it as stand and the sure rule does not."""
+    bank = _templates()
+    for a in np.linspace(0.0, 1.0, 201):
+        q = ((1 - a) * _seq(10) + a * _seq(30)).astype(np.float32)
+        m = bank.match(q)
+        if (m is not None and m.intent == "stand" and m.accepted_by(voice_bank.RULE)
+                and not m.accepted_by(voice_bank.SURE_RULE)):
+            return q
+    raise AssertionError("no utterance between the two rules")
+
+
+def test_the_bank_speaks_only_after_the_wake_word_and_more_strictly_over_a_sure_text(caplog):
     near_stand = _seq(10) + 0.01
     with caplog.at_level(logging.INFO, logger="appliance.speech.engine_whisper"):
         assert _heard(_bank_engine("Robot, sand op.", -1.4, near_stand)) == \
@@ -106,9 +119,12 @@ def test_the_bank_speaks_only_after_the_wake_word_and_when_whisper_was_unsure(ca
     # No wake word in what Whisper wrote (or nothing written): nothing may fire.
     assert _heard(_bank_engine("Sand op.", -1.4, near_stand)) == []
     assert _heard(_bank_engine("", 0.0, near_stand)) == []
-    # Sure of a text that is no command: what was said.
-    assert _heard(_bank_engine("Robot, sandwich.", -0.2, near_stand))[:1] == ["robot"]
-    assert "stand" not in _heard(_bank_engine("Robot, sandwich.", -0.2, near_stand))
+    # Sure of a text that is no command: only a take far clearer than any negative speaks.
+    assert _heard(_bank_engine("Robot, sandwich.", -0.2, near_stand)) == ["robot", "stand", "up"]
+    between = _between_the_rules()
+    assert _heard(_bank_engine("Robot, sand op.", -1.4, between)) == ["robot", "stand", "up"]
+    assert _heard(_bank_engine("Robot, sandwich.", -0.2, between))[:1] == ["robot"]
+    assert "stand" not in _heard(_bank_engine("Robot, sandwich.", -0.2, between))
     # A command Whisper heard stands.
     assert _heard(_bank_engine("Robot, stop.", -0.2, near_stand)) == ["robot", "stop"]
 
