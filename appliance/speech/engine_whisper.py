@@ -33,7 +33,12 @@ from appliance.speech.grammar import CommandVocabulary, normalize_words
 from appliance.speech.recognizer import EngineUnavailable, Transcript, Word
 from appliance.speech.voice_bank import RULE as VOICE_BANK_RULE
 from appliance.speech.voice_bank import SURE_RULE as VOICE_BANK_SURE_RULE
-from appliance.speech.wearer_templates import WEARER_RULE, MatchRule, WearerTemplates
+from appliance.speech.wearer_templates import (
+    WEARER_RULE,
+    WEARER_SURE_RULE,
+    MatchRule,
+    WearerTemplates,
+)
 from appliance.speech.whisper_model import WhisperModel, WhisperResult, WhisperUnavailable
 
 log = logging.getLogger(__name__)
@@ -77,11 +82,12 @@ MIN_UNPROMPTED_P_PARTIAL = 0.05
 # command other than stop 10 -> 4 of 360; all commands 24.0 -> 24.7 % IER, clean latency
 # p50 / p95 315 / 402 -> 377 / 555 ms.
 MIN_AVG_LOGPROB_EARLY = -0.3
-# A wearer's templates rescue an utterance without a command only when Whisper was unsure of
-# what it wrote: a text at a mean log p above this is what was said ("robot, what time is
-# it?" at -0.1), however close it sounds to a take. Chosen on the tune voices
-# (docs/wearers.md): at -0.3 "robot, slowly does it." (-0.32..-0.34) became slow_down
-# for two voices; at -0.4 none did, -0.5 keeps a margin from them.
+# Whisper was unsure of what it wrote at a mean log p at or under this; above it, a text is
+# sure, and a take (the wearer's or the voice bank's) speaks over it only under the stricter
+# sure rules and only after the wake word: a sure text is mostly what was said ("robot, what
+# time is it?" at -0.1). Chosen on the tune voices (docs/wearers.md): with the unsure rule
+# for all, at -0.3 "robot, slowly does it." (-0.32..-0.34) became slow_down for two voices;
+# at -0.4 none did, -0.5 keeps a margin from them.
 RESCUE_MAX_LOGPROB = -0.5
 
 
@@ -288,11 +294,13 @@ class WhisperRecognizer:
         """For an utterance without a command: the wearer's takes when a profile is active,
         then other voices' takes (``voice_bank``) when they are loaded, those only when
         Whisper wrote the wake word (without it nothing may fire)."""
+        wake = self._last_wake(normalize_words(result.text)) >= 0
         if self.templates is not None:
-            rescued = self._rescue(result, words, self.templates, "the wearer's", WEARER_RULE)
+            rescued = self._rescue(result, words, self.templates, "the wearer's", WEARER_RULE,
+                                   WEARER_SURE_RULE if wake else None)
             if rescued is not words or self.voice_bank is None:
                 return rescued
-        if self.voice_bank is not None and self._last_wake(normalize_words(result.text)) >= 0:
+        if self.voice_bank is not None and wake:
             return self._rescue(result, words, self.voice_bank, "another voice's",
                                 VOICE_BANK_RULE, VOICE_BANK_SURE_RULE)
         return words

@@ -70,6 +70,14 @@ class MatchRule:
 
 
 WEARER_RULE = MatchRule(MAX_DISTANCE, MIN_MARGIN, MIN_NEGATIVE_MARGIN)
+#: Over a text Whisper was *sure* of that has the wake word but no command ("robot, go to
+#: change." for "robot keep moving"): the nearest negative take must be much farther, since
+#: the real near misses are sure texts. Chosen on the tune voices as wearers (their own takes,
+#: then the voice bank; offline from one cached run, docs/wearers.md): negative margins of
+#: 0.12-0.15 rescued one more clean command and fired on nothing more; 0.10-0.11 fired on 2-3
+#: of 420 non-commands more ("robot, keep quiet"), 0.18 and over rescued nothing. 0.15, the
+#: middle; no rescue was farther than 0.25, so the distance is held to 0.3.
+WEARER_SURE_RULE = MatchRule(0.3, MIN_MARGIN, 0.15)
 
 
 @dataclasses.dataclass(frozen=True)

@@ -13,6 +13,8 @@ from appliance.speech.engine_whisper import WhisperRecognizer
 from appliance.speech.recognizer import EngineUnavailable
 from appliance.speech.wearer_templates import (
     MAX_DISTANCE,
+    WEARER_RULE,
+    WEARER_SURE_RULE,
     TemplatesError,
     WearerTemplates,
     dtw_costs,
@@ -120,8 +122,9 @@ def test_an_unsure_text_near_a_take_is_read_as_the_takes_command(caplog):
 
 
 @pytest.mark.parametrize(("text", "logprob", "encoded_seed", "words"), [
-    # Sure of a text that is no command: what was said, however close it sounds to a take.
-    ("Robot, what time is it?", -0.2, 10, ["robot", "<other>"]),
+    # Sure of a text that is no command, and as near a negative take as a command: what was
+    # said.
+    ("Robot, what time is it?", -0.2, 30, ["robot", "<other>"]),
     # Whisper's own command is never overridden by a take of another one.
     ("Robot, stop.", -0.2, 10, ["robot", "stop"]),
     # Unsure, but far from every take: nothing.
@@ -135,6 +138,27 @@ def test_templates_never_override_what_whisper_heard_or_guess(text, logprob, enc
     assert heard[: len(words)] == words
     if words and words[-1] == "<other>":
         assert set(heard[1:]) == {"<other>"}
+
+
+def test_over_a_sure_text_only_a_take_far_clearer_than_every_negative_speaks():
+    """The real near misses are texts Whisper was sure of ("robot, keep quiet"): over them a
+    take speaks only under the stricter rule, and never without the wake word."""
+    t = _templates()
+    between = None
+    for a in np.linspace(0.0, 1.0, 201):
+        q = ((1 - a) * _seq(10) + a * _seq(30)).astype(np.float32)
+        m = t.match(q)
+        if (m is not None and m.intent == "stand" and m.accepted_by(WEARER_RULE)
+                and not m.accepted_by(WEARER_SURE_RULE)):
+            between = q
+            break
+    assert between is not None
+    assert _heard(_engine("Robot, sand op.", -1.4, between)) == ["robot", "stand", "up"]
+    assert "stand" not in _heard(_engine("Robot, what time is it?", -0.2, between))
+    # The wearer's own take, far from every negative: taken even over a sure text...
+    assert _heard(_engine("Robot, go to change.", -0.2, _seq(10))) == ["robot", "stand", "up"]
+    # ...but never without the wake word in what Whisper wrote.
+    assert "stand" not in _heard(_engine("Go to change.", -0.2, _seq(10)))
 
 
 def test_templates_of_other_whisper_weights_are_refused_by_the_engine():
