@@ -7,6 +7,7 @@ it"). A grammar-constrained decoder maps any sound to the nearest command, so th
 out-of-grammar rejection of the recogniser itself. Voices of both splits, clean audio.
 
     python benchmarks/speech_near_misses.py [--engine pocketsphinx] [--more]
+                                            [--split tune|heldout|both] [--config FILE]
 
 ``--more``: the 30 sentences of ``MORE_NEAR_MISSES`` instead, each clean and once in noise
 (fan 10 dB, fan 5 dB, babble 10 dB in turn), where a gap between words in noise can end the
@@ -60,15 +61,19 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--engine", default="pocketsphinx")
     ap.add_argument("--more", action="store_true", help="MORE_NEAR_MISSES, clean and in noise")
+    ap.add_argument("--config", type=Path, default=None, help="config file (default: shipped)")
+    ap.add_argument("--split", choices=("tune", "heldout", "both"), default="both")
     args = ap.parse_args()
     cpus = sorted(os.sched_getaffinity(0))
     os.sched_setaffinity(0, {cpus[0]})
     print(f"machine: {platform.machine()} {platform.processor() or ''} {os.cpu_count()} cpus, "
           f"cpu {cpus[0]} used; python {platform.python_version()}")
-    pipeline = SpeechPipeline.from_config(engine=args.engine)
+    pipeline = SpeechPipeline.from_config(args.config, engine=args.engine)
     with tempfile.TemporaryDirectory() as name:
         tmp = Path(name)
         for split, voices in (("tune", TUNE_VOICES), ("heldout", HELDOUT_VOICES)):
+            if args.split not in ("both", split):
+                continue
             rng = np.random.default_rng(11)
             n = bad = stops = 0
             for voice in voices:
