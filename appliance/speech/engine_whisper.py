@@ -130,6 +130,11 @@ class WhisperRecognizer:
         self.voice_bank = voice_bank
         self._phrases = set(vocab.phrases)
         self.wake_words = tuple(vocab.wake_word.split())
+        # Whisper's spellings of the wake word's last word followed by an "s": the s of
+        # "stand", "stop", "sit", "speed up", "slow down" is heard on the wake word ("OK,
+        # robots, stand up." for "okay robot, stand up"); read as the wake word.
+        last = self.wake_words[-1] if self.wake_words else ""
+        self._wake_spellings = {f"{last}s": last, f"{last}'s": last} if last else {}
         self._skip_words = frozenset(self.wake_words) | frozenset(vocab.fillers)
         self._known = {w for p in vocab.phrases for w in p.split()} | self._skip_words
         self._stop_words = frozenset(vocab.stop_words)
@@ -217,7 +222,7 @@ class WhisperRecognizer:
                 log.info("speech: whisper wrote %r but p(no speech)=%.2f: nothing",
                          result.text, result.no_speech_prob)
             return ()
-        heard = collapse_wake_segments(normalize_words(result.text), self.wake_words)
+        heard = collapse_wake_segments(self._heard_words(result.text), self.wake_words)
         # After the last wake word: the command the gate will see, and a stop word in it.
         after_wake = self._last_wake(heard) + len(self.wake_words)
         stop = None if after_wake < len(self.wake_words) else next(
@@ -246,6 +251,10 @@ class WhisperRecognizer:
                              "(a stop is read among other words)", result.text, stop)
                 words = [*words[:after_wake], stop]
         return tuple(Word(w, confidence) for w in self._exact(words))
+
+    def _heard_words(self, text: str) -> list[str]:
+        """Whisper's text as words, the wake word's spellings with an "s" read as it."""
+        return [self._wake_spellings.get(w, w) for w in normalize_words(text)]
 
     def command_support(self, result: WhisperResult) -> float | None:
         """Mean probability of the command words' tokens with the prompt taken away, or None
@@ -294,7 +303,7 @@ class WhisperRecognizer:
         """For an utterance without a command: the wearer's takes when a profile is active,
         then other voices' takes (``voice_bank``) when they are loaded, those only when
         Whisper wrote the wake word (without it nothing may fire)."""
-        wake = self._last_wake(normalize_words(result.text)) >= 0
+        wake = self._last_wake(self._heard_words(result.text)) >= 0
         if self.templates is not None:
             rescued = self._rescue(result, words, self.templates, "the wearer's", WEARER_RULE,
                                    WEARER_SURE_RULE if wake else None)

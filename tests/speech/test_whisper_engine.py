@@ -214,6 +214,19 @@ def test_command_words_that_are_no_command_phrase_are_refused(text, refused):
     assert (OTHER_TOKEN in words) is refused
 
 
+@pytest.mark.parametrize(("text", "words"), [
+    ("OK, robots, stand up.", [OTHER_TOKEN, "robot", "stand", "up"]),  # the s of "stand"
+    ("Robot's stop.", ["robot", "stop"]),
+    ("Robots are everywhere.", ["robot", OTHER_TOKEN, OTHER_TOKEN]),  # still no command
+    ("Robotstand up.", [OTHER_TOKEN, "up"]),  # not the wake word
+])
+def test_the_wake_word_with_an_s_is_read_as_the_wake_word(text, words):
+    rec = WhisperRecognizer(_vocab(), model=ScriptedModel(  # type: ignore[arg-type]
+        WhisperResult(text, "", -0.2, 0.01)))
+    _speak(rec, 50, 20)
+    assert [w.text for w in rec.finish().words] == words
+
+
 @pytest.mark.parametrize(("text", "logprob", "words"), [
     ("Robot, stop, slow down.", -0.3, ["robot", "stop"]),     # stop among other words
     ("Robot, please stop in the end.", -0.3, ["robot", "stop"]),
