@@ -9,10 +9,11 @@ every take by dynamic time warping. The encoder was trained on 680 000 hours of 
 noisy speech, so its states of "robot, sit" in a fan are still close to the wearer's quiet
 take: on the tune voices this took fan 5 dB from 23.8 % to 9.5 % IER (docs/wearers.md).
 
-The templates only ever *rescue* an utterance Whisper left without a command and was not
-sure about; they never override a command Whisper heard, nor a text it was sure of ("robot,
-what time is it" written at mean log p -0.1 stays a non-command, however close it sounds
-to a take). The wearer's own negative takes ("robot, how are you today") are templates of
+The templates only ever *rescue* an utterance Whisper left without a command; they never
+override a command Whisper heard. Over a text Whisper was sure of they speak only after the
+wake word and under a stricter rule (``WEARER_SURE_RULE``): "robot, what time is it" written
+at mean log p -0.1 stays a non-command unless the audio is far nearer a command take than
+every negative one. The wearer's own negative takes ("robot, how are you today") are templates of
 "no command": a command must be nearer than every one of them by a margin.
 
 The file is tied to the Whisper weights that made it (the encoder states of another model
