@@ -56,8 +56,9 @@ class SpeechConfig:
     #: The whisper engine's model folder; None: the int8 copy, else the wheel's float file.
     #: Either way its files must match the pins in whisper_model.py.
     whisper_model_dir: Path | None = None
-    #: Other voices' takes as the whisper engine's second opinion for an utterance it was
-    #: unsure of (voice_bank.py), after a wearer's own takes when a profile is active.
+    #: Other voices' takes as the whisper engine's second opinion for an utterance it wrote
+    #: without a command (voice_bank.py: over a sure text only under a stricter rule), after
+    #: a wearer's own takes when a profile is active.
     #: False: Whisper (and a wearer's takes) alone.
     whisper_voice_bank: bool = True
     input_device: str = ""  # substring of the PortAudio device name; "" = default input

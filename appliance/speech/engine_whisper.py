@@ -124,7 +124,8 @@ class WhisperRecognizer:
             raise EngineUnavailable("the wearer's templates were made with other Whisper "
                                     "weights than the ones loaded")
         self.vocab = dataclasses.replace(vocab, garbage=(*vocab.garbage, OTHER_TOKEN))
-        #: The wearer's takes (a profile), the second opinion for what Whisper left unsure.
+        #: The wearer's takes (a profile), the second opinion for what Whisper left without
+        #: a command.
         self.templates = templates
         #: Other voices' takes (``voice_bank``): the second opinion after the wearer's.
         self.voice_bank = voice_bank
