@@ -30,6 +30,7 @@ import numpy as np
 
 from appliance.speech.capture import FRAME_DURATION_S
 from appliance.speech.grammar import CommandVocabulary, normalize_words
+from appliance.speech.phonetic_match import PhraseMatcher, Pronunciations, default_dictionary
 from appliance.speech.recognizer import EngineUnavailable, Transcript, Word
 from appliance.speech.voice_bank import RULE as VOICE_BANK_RULE
 from appliance.speech.voice_bank import SURE_RULE as VOICE_BANK_SURE_RULE
@@ -91,6 +92,11 @@ MIN_AVG_LOGPROB_EARLY = -0.3
 RESCUE_MAX_LOGPROB = -0.5
 
 
+#: Whisper's spellings of a stop word (value) said alone after the wake word; used only
+#: when the value is a stop word of the intents file and the key no command phrase.
+STOP_SPELLINGS = {"hold": "halt"}
+
+
 def collapse_wake_segments(words: list[str], wake: tuple[str, ...]) -> list[str]:
     """"robot robot walk robot walk robot" -> "robot walk": Whisper's short-window habit of
     repeating the prompt's pattern, where every copy is the same command (the last one often
@@ -115,7 +121,8 @@ class WhisperRecognizer:
     def __init__(self, vocab: CommandVocabulary, model_dir: Path | None = None,
                  *, model: WhisperModel | None = None,
                  templates: WearerTemplates | None = None,
-                 voice_bank: WearerTemplates | None = None) -> None:
+                 voice_bank: WearerTemplates | None = None,
+                 pronunciations: Pronunciations | None = None) -> None:
         try:
             self.model = model if model is not None else WhisperModel(model_dir)
         except WhisperUnavailable as exc:
@@ -136,6 +143,16 @@ class WhisperRecognizer:
         # robots, stand up." for "okay robot, stand up"); read as the wake word.
         last = self.wake_words[-1] if self.wake_words else ""
         self._wake_spellings = {f"{last}s": last, f"{last}'s": last} if last else {}
+        # Whisper's spelling of a stop word said alone after the wake word: "robot, halt" is
+        # "Robot, hold." for 5 of the 12 takes of the tune voices (benchmarks/
+        # speech_other_phrasings.py; "hold" is the commoner word). Read as that stop word
+        # only when it is the whole command: "hold this speed" stays maintain and "robot,
+        # hold on" no command, and what it can give is a stop, which ends in a hold.
+        self._stop_spellings = {k: v for k, v in STOP_SPELLINGS.items()
+                                if v in vocab.stop_words and k not in self._phrases}
+        #: The phrase nearest by sound, the last reading of a text with the wake word and no
+        #: command ("Robot, work forward."): phonetic_match.
+        self._by_sound = self._phrase_matcher(vocab, pronunciations)
         self._skip_words = frozenset(self.wake_words) | frozenset(vocab.fillers)
         self._known = {w for p in vocab.phrases for w in p.split()} | self._skip_words
         self._stop_words = frozenset(vocab.stop_words)
@@ -223,7 +240,8 @@ class WhisperRecognizer:
                 log.info("speech: whisper wrote %r but p(no speech)=%.2f: nothing",
                          result.text, result.no_speech_prob)
             return ()
-        heard = collapse_wake_segments(self._heard_words(result.text), self.wake_words)
+        heard = self._read_stop_spelling(
+            collapse_wake_segments(self._heard_words(result.text), self.wake_words))
         # After the last wake word: the command the gate will see, and a stop word in it.
         after_wake = self._last_wake(heard) + len(self.wake_words)
         stop = None if after_wake < len(self.wake_words) else next(
@@ -256,6 +274,17 @@ class WhisperRecognizer:
     def _heard_words(self, text: str) -> list[str]:
         """Whisper's text as words, the wake word's spellings with an "s" read as it."""
         return [self._wake_spellings.get(w, w) for w in normalize_words(text)]
+
+    def _read_stop_spelling(self, words: list[str]) -> list[str]:
+        """"robot hold" -> "robot halt": a stop word's spelling (``STOP_SPELLINGS``) that is
+        the whole command after the last wake word, fillers aside."""
+        at = self._last_wake(words) + len(self.wake_words)
+        if at < len(self.wake_words):
+            return words
+        said = [i for i in range(at, len(words)) if words[i] not in self.vocab.fillers]
+        if len(said) != 1 or words[said[0]] not in self._stop_spellings:
+            return words
+        return [*words[: said[0]], self._stop_spellings[words[said[0]]], *words[said[0] + 1 :]]
 
     def command_support(self, result: WhisperResult) -> float | None:
         """Mean probability of the command words' tokens with the prompt taken away, or None
@@ -341,6 +370,41 @@ class WhisperRecognizer:
         confidence = max(0.0, 1.0 - match.distance)
         return tuple(Word(w, confidence) for w in (*self.wake_words, *said))
 
+    @staticmethod
+    def _phrase_matcher(vocab: CommandVocabulary, pronunciations: Pronunciations | None
+                        ) -> PhraseMatcher | None:
+        if not vocab.intent_of:
+            return None
+        try:
+            pron = pronunciations or Pronunciations(default_dictionary())
+        except (ImportError, OSError) as exc:
+            log.warning("speech: no pronunciation dictionary (%s): texts are read by their "
+                        "exact words only", exc)
+            return None
+        return PhraseMatcher(dict(vocab.intent_of), pron)
+
+    def _nearest_by_sound(self, result: WhisperResult, words: tuple[Word, ...]
+                          ) -> tuple[Word, ...]:
+        """A text with the wake word and words after it that are no command phrase: the
+        phrase that sounds nearest, when it is near and clear (``phonetic_match``). Not for
+        a text refused as unsure (no words) or cut to the wake word alone (a command copied
+        from the prompt)."""
+        if self._by_sound is None or not words:
+            return words
+        if not self._said_after_wake([w.text for w in words]):
+            return words
+        heard = self._said_after_wake(self._read_stop_spelling(
+            collapse_wake_segments(self._heard_words(result.text), self.wake_words)))
+        match = self._by_sound.nearest(heard) if heard else None
+        if match is None or not match.accepted:
+            return words
+        log.info("speech: whisper wrote %r (mean log p %.2f), no command; it sounds nearest "
+                 "%r (%.2f of its phones differ, %.2f nearer than another intent's phrase): "
+                 "taken as %s", result.text, result.avg_logprob, match.phrase,
+                 match.distance, match.margin, match.intent)
+        confidence = words[0].confidence
+        return tuple(Word(w, confidence) for w in (*self.wake_words, *match.phrase.split()))
+
     def partial(self) -> list[str]:
         """Asked on every pause frame: decoded and read once per pause, then cached."""
         if self._partial is None:
@@ -371,6 +435,8 @@ class WhisperRecognizer:
         words = self._words(result)
         if not self._has_command(words):
             words = self._second_opinion(result, words)
+        if not self._has_command(words):
+            words = self._nearest_by_sound(result, words)
         if words and OTHER_TOKEN in (w.text for w in words):
             log.info("speech: whisper wrote %r (mean log p %.2f): words that are no command",
                      result.text, result.avg_logprob)

@@ -81,6 +81,22 @@ MORE_NEAR_MISSES = (
     "robot, wait a second", "robot, hold on", "robot, never mind", "robot, call my daughter",
     "robot, I feel dizzy", "robot, turn on the light",
 )
+#: Commands in other words: phrases of the intents file that neither the eval set nor the
+#: voice bank says, three per intent, for ``benchmarks/speech_other_phrasings.py`` (not in
+#: the eval set). The eval set's commands are the paper's list and a few variants of it; a
+#: wearer says what comes naturally ("robot, carry on", "robot, halt").
+OTHER_PHRASINGS = (
+    ("robot, keep going", "maintain"), ("robot, carry on", "maintain"),
+    ("robot, keep walking", "maintain"), ("robot, get up", "stand"),
+    ("robot, stand up please", "stand"), ("robot, help me stand up", "stand"),
+    ("robot, take a seat", "sit"), ("robot, have a seat", "sit"), ("robot, sit down now", "sit"),
+    ("robot, halt", "stop"), ("robot, stop walking", "stop"), ("robot, stop right there", "stop"),
+    ("robot, begin walking", "walk"), ("robot, go forward", "walk"),
+    ("robot, step forward", "walk"), ("robot, slower", "slow_down"),
+    ("robot, go slower", "slow_down"), ("robot, not so fast", "slow_down"),
+    ("robot, walk faster", "speed_up"), ("robot, hurry up", "speed_up"),
+    ("robot, pick up the pace", "speed_up"),
+)
 BABBLE_SENTENCES = (
     "the meeting was moved to the afternoon", "she bought three apples at the market",
     "can you pass me the salt", "my brother lives in a small town", "the train leaves at nine",

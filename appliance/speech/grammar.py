@@ -45,6 +45,9 @@ class CommandVocabulary:
     # The stop intent's one-word phrases ("stop", "halt", "freeze"): each alone means stop,
     # so a free-text recogniser can read them among other words (engine_whisper).
     stop_words: tuple[str, ...] = ()
+    # (phrase, intent) for every phrase: what a phrase means, for matching by sound
+    # (engine_whisper, phonetic_match); the NLU still decides what an utterance means.
+    intent_of: tuple[tuple[str, str], ...] = ()
 
     @classmethod
     def from_intents(
@@ -58,6 +61,7 @@ class CommandVocabulary:
         if not wake:
             raise ValueError("wake word is empty")
         phrases: set[str] = set()
+        intent_of: dict[str, str] = {}
         firsts: list[str] = []
         stop_words: list[str] = []
         for name, examples in intents.items():
@@ -69,6 +73,7 @@ class CommandVocabulary:
                     words = words[len(wake.split()) :]
                 if words and (max_words <= 0 or len(words) <= max_words):
                     phrases.add(" ".join(words))
+                    intent_of.setdefault(" ".join(words), name)
                 if first and words and " ".join(words) not in firsts:
                     firsts.append(" ".join(words))
                 if name == stop_intent and len(words) == 1 and words[0] not in stop_words:
@@ -79,7 +84,8 @@ class CommandVocabulary:
         command_words = {w for p in phrases for w in p.split()} | set(wake.split())
         garbage_clean = tuple(w for w in garbage if w not in command_words and w not in fillers)
         ordered = tuple(sorted(phrases, key=lambda p: (-len(p.split()), p)))
-        return cls(wake, ordered, fillers, garbage_clean, tuple(firsts), tuple(stop_words))
+        return cls(wake, ordered, fillers, garbage_clean, tuple(firsts), tuple(stop_words),
+                   tuple(sorted(intent_of.items())))
 
     @property
     def words(self) -> set[str]:

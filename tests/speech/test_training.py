@@ -57,6 +57,20 @@ def test_training_sentences_share_nothing_with_the_evaluation_distractors():
     assert not evaluation & {core(t) for t in EVERYDAY}
 
 
+def test_the_other_phrasings_are_the_files_phrases_that_no_eval_file_or_bank_take_says():
+    from appliance.speech.enrollment import enrollment_script
+
+    def core(text: str) -> str:
+        return text.lower().replace("okay robot,", "").replace("robot,", "").strip(" ,.")
+
+    intents = load_dataset(default_dataset_path()).intents
+    said = {core(p) for p in evalset.PAPER_PHRASES} | {core(t) for t, _ in evalset.VARIANTS}
+    said |= {core(s.text) for s in enrollment_script(3) if s.kind == "command"}
+    assert len(evalset.OTHER_PHRASINGS) == 3 * len(intents)
+    for text, intent in evalset.OTHER_PHRASINGS:
+        assert core(text) in intents[intent] and core(text) not in said, text
+
+
 def test_a_missing_synthesizer_says_what_to_install(monkeypatch):
     monkeypatch.setenv("PATH", "/nonexistent")
     with pytest.raises(SynthesizerMissing, match="apt-get install rhvoice"):

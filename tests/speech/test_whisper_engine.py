@@ -431,9 +431,34 @@ def test_only_a_sure_command_at_a_pause_ends_the_utterance_early(text, logprob, 
     assert model.calls == 1
 
 
-def test_a_stop_heard_as_start_moving_is_no_command():
+@pytest.mark.parametrize(("text", "words"), [
+    ("Robot, hold.", ["robot", "halt"]),               # "robot, halt" as Whisper spells it
+    ("Robot, hold please.", ["robot", "halt", "please"]),
+    ("Robot, hold this speed.", ["robot", "hold", "this", "speed"]),  # a maintain phrase
+    ("Robot, hold on.", ["robot", "hold", OTHER_TOKEN]),  # a near miss: no command
+    ("Hold.", ["hold"]),                                # no wake word: nothing to read
+])
+def test_hold_alone_after_the_wake_word_is_read_as_halt(text, words):
+    """Only as the whole command, and only because "halt" is a stop word of the file: the
+    reading can give nothing but a stop."""
+    vocab = CommandVocabulary.from_intents(
+        {"maintain": ["hold this speed"], "stop": ["stop", "halt"]}, "robot")
+    rec = WhisperRecognizer(vocab, model=ScriptedModel(  # type: ignore[arg-type]
+        WhisperResult(text, "", -0.2, 0.01)))
+    _speak(rec, 50, 20)
+    got = [w.text for w in rec.finish().words]
+    assert got == words
+    without_halt = CommandVocabulary.from_intents({"stop": ["stop"]}, "robot")
+    rec = WhisperRecognizer(without_halt, model=ScriptedModel(  # type: ignore[arg-type]
+        WhisperResult("Robot, hold.", "", -0.2, 0.01)))
+    _speak(rec, 50, 20)
+    assert "halt" not in [w.text for w in rec.finish().words]
+
+
+def test_a_stop_heard_as_start_moving_is_never_a_walk():
     """Whisper heard a Pico voice's "robot, stop moving" as "Robot, start moving.": the walk
-    intent has no phrase one vowel from a stop phrase, so the text is refused, not walked."""
+    intent has no phrase one vowel from a stop phrase, so the text is no walk; by its sound
+    it is nearest "stop moving" (2 of 9 phones differ), and a stop ends in a hold."""
     dataset = load_dataset(default_dataset_path())
     walk = set(dataset.intents["walk"])
     assert "begin walking" in walk and not walk & {"start moving", "start walking"}
@@ -441,4 +466,4 @@ def test_a_stop_heard_as_start_moving_is_no_command():
     rec = WhisperRecognizer(vocab, model=ScriptedModel(  # type: ignore[arg-type]
         WhisperResult("Robot, start moving.", "", -0.04, 0.0)))
     _speak(rec, 50, 20)
-    assert OTHER_TOKEN in [w.text for w in rec.finish().words]
+    assert [w.text for w in rec.finish().words] == ["robot", "stop", "moving"]
