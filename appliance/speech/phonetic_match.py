@@ -6,8 +6,9 @@ for "pick up the pace", "hot, so fast" for "not so fast". The exact-phrase readi
 of those (``engine_whisper``). This compares the sounds instead: the words after the wake
 word and every command phrase are spelt in phones from CMUdict (the pronunciation dictionary
 inside the ``pocketsphinx`` wheel), and a phrase is taken only when at most a quarter of its
-phones differ and every phrase of another intent is clearly farther (``MAX_DISTANCE``,
-``MIN_MARGIN``, chosen on the tune voices: docs/speech.md).
+phones differ, every phrase of another intent is clearly farther (``MAX_DISTANCE``,
+``MIN_MARGIN``, chosen on the tune voices: docs/speech.md), and no phrase of another intent
+is among the words themselves.
 
 Why hand-written: the lookup is a binary search in the memory-mapped dictionary (sorted by
 word) rather than a dict of its 135 000 words, which would cost the voice process about 20 MB
@@ -108,10 +109,14 @@ class PhoneticMatch:
     phrase: str
     distance: float  # phones to change, per phone of the phrase
     margin: float  # to the nearest phrase of another intent
+    # A phrase of another intent said among the words ("slow" in "slow forward", nearest
+    # "go forward"): words that mean two things are not settled by their sound.
+    conflict: str | None = None
 
     @property
     def accepted(self) -> bool:
-        return self.distance <= MAX_DISTANCE and self.margin >= MIN_MARGIN
+        return (self.distance <= MAX_DISTANCE and self.margin >= MIN_MARGIN
+                and self.conflict is None)
 
 
 class PhraseMatcher:
@@ -140,4 +145,7 @@ class PhraseMatcher:
         d2 = next((d for d, _, other in scored if other != intent), None)
         if d2 is None:
             return None
-        return PhoneticMatch(intent, phrase, d1, d2 - d1)
+        said = f" {' '.join(words)} "
+        conflict = next((p for p, other, _ in self._phrases
+                         if other != intent and f" {p} " in said), None)
+        return PhoneticMatch(intent, phrase, d1, d2 - d1, conflict)

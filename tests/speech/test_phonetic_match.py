@@ -96,12 +96,21 @@ def test_a_word_misheard_by_one_sound_is_taken_as_its_phrase(matcher, heard, int
     "go down",            # 0.33 from "slow down" ("robot, good night")
     "help me up",         # "robot, hurry up" in a fan: near "help me get up", no stand
     "what time is it", "stand by me", "keep quiet", "hold on",
+    "slow forward",       # "robot, slower": 0.25 from "go forward", but "slow" is said
 ])
 def test_what_is_farther_than_a_quarter_of_the_phones_is_no_command(matcher, heard):
     match = matcher.nearest(heard.split())
     assert match is None or not match.accepted
     if match is not None:
-        assert match.distance > MAX_DISTANCE or match.margin < 0.1
+        assert match.distance > MAX_DISTANCE or match.margin < 0.1 or match.conflict
+
+
+def test_a_phrase_of_another_intent_among_the_words_is_not_settled_by_sound(matcher):
+    match = matcher.nearest(["slow", "forward"])
+    assert match is not None and match.distance <= MAX_DISTANCE and match.margin >= 0.1
+    assert match.conflict == "slow" and not match.accepted
+    same = matcher.nearest(["work", "faster"])  # "faster" is the match's own intent's
+    assert same is not None and same.intent == "speed_up" and same.accepted
 
 
 def test_a_word_the_dictionary_lacks_gives_no_match(matcher):
