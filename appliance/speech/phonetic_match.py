@@ -18,6 +18,7 @@ for the handful of words an utterance has; the distance is a plain Levenshtein o
 from __future__ import annotations
 
 import dataclasses
+import importlib.util
 import mmap
 import os
 from collections.abc import Iterable, Mapping, Sequence
@@ -32,10 +33,13 @@ MIN_MARGIN = 0.1
 
 
 def default_dictionary() -> Path:
-    """CMUdict of the pocketsphinx wheel (the same file the pocketsphinx engine reads)."""
-    import pocketsphinx
-
-    return Path(pocketsphinx.get_model_path()) / "en-us" / "cmudict-en-us.dict"
+    """CMUdict of the pocketsphinx wheel (the file the pocketsphinx engine reads), found
+    without importing pocketsphinx: its library would cost the voice process 3-4 MB."""
+    spec = importlib.util.find_spec("pocketsphinx")
+    if spec is None or not spec.submodule_search_locations:
+        raise OSError("the pocketsphinx package (and its dictionary) is not installed")
+    return (Path(next(iter(spec.submodule_search_locations))) / "model" / "en-us"
+            / "cmudict-en-us.dict")
 
 
 class Pronunciations:
