@@ -5,7 +5,8 @@ Why free text and not a grammar: a grammar decoder maps any sound after "robot" 
 nearest command ("robot, what time is it" -> walk). Whisper writes what it heard, so every
 word that is not a command word becomes the gate's garbage word ``<other>`` and the gate
 refuses "robot, what time is it" as ``unexpected_words``; the NLU only ever sees texts made of
-command words. The prompt (the intents' first phrases, "Robot, stand up. Robot, sit down.
+command words. What it misheard by one sound ("Robot, work forward.") is read as the phrase it
+sounds nearest, when that is near and clear (``phonetic_match``). The prompt (the intents' first phrases, "Robot, stand up. Robot, sit down.
 ...", as Whisper's previous text) is what makes it hear "robot" and the command words in
 voices it would otherwise write as "Row that..." (docs/speech.md).
 
