@@ -21,6 +21,7 @@ import argparse
 import os
 import platform
 import tempfile
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -57,23 +58,37 @@ def fired(pipeline: SpeechPipeline, voice: Voice, text: str, tmp: Path,
             if e.intent is not None]
 
 
-def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--engine", default="pocketsphinx")
-    ap.add_argument("--more", action="store_true", help="MORE_NEAR_MISSES, clean and in noise")
+def add_common_arguments(ap: argparse.ArgumentParser, engine: str) -> None:
+    ap.add_argument("--engine", default=engine)
     ap.add_argument("--config", type=Path, default=None, help="config file (default: shipped)")
     ap.add_argument("--split", choices=("tune", "heldout", "both"), default="both")
-    args = ap.parse_args()
+
+
+def pipeline_on_one_core(args: argparse.Namespace) -> SpeechPipeline:
+    """The pipeline of ``--engine`` / ``--config``, this process pinned to one CPU (the
+    targets are for one core), the machine printed."""
     cpus = sorted(os.sched_getaffinity(0))
     os.sched_setaffinity(0, {cpus[0]})
     print(f"machine: {platform.machine()} {platform.processor() or ''} {os.cpu_count()} cpus, "
           f"cpu {cpus[0]} used; python {platform.python_version()}")
-    pipeline = SpeechPipeline.from_config(args.config, engine=args.engine)
+    return SpeechPipeline.from_config(args.config, engine=args.engine)
+
+
+def selected_splits(args: argparse.Namespace) -> Iterator[tuple[str, tuple[Voice, ...]]]:
+    for split, voices in (("tune", TUNE_VOICES), ("heldout", HELDOUT_VOICES)):
+        if args.split in ("both", split):
+            yield split, voices
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    add_common_arguments(ap, "pocketsphinx")
+    ap.add_argument("--more", action="store_true", help="MORE_NEAR_MISSES, clean and in noise")
+    args = ap.parse_args()
+    pipeline = pipeline_on_one_core(args)
     with tempfile.TemporaryDirectory() as name:
         tmp = Path(name)
-        for split, voices in (("tune", TUNE_VOICES), ("heldout", HELDOUT_VOICES)):
-            if args.split not in ("both", split):
-                continue
+        for split, voices in selected_splits(args):
             rng = np.random.default_rng(11)
             n = bad = stops = 0
             for voice in voices:

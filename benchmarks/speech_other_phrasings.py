@@ -14,34 +14,28 @@ from __future__ import annotations
 
 import argparse
 import collections
-import os
-import platform
 import tempfile
 from pathlib import Path
 
 import numpy as np
-from speech_near_misses import fired
+from speech_near_misses import (
+    add_common_arguments,
+    fired,
+    pipeline_on_one_core,
+    selected_splits,
+)
 
-from appliance.speech.evalset import HELDOUT_VOICES, OTHER_PHRASINGS, TUNE_VOICES
-from appliance.speech.pipeline import SpeechPipeline
+from appliance.speech.evalset import OTHER_PHRASINGS
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--engine", default="whisper")
-    ap.add_argument("--config", type=Path, default=None, help="config file (default: shipped)")
-    ap.add_argument("--split", choices=("tune", "heldout", "both"), default="both")
+    add_common_arguments(ap, "whisper")
     args = ap.parse_args()
-    cpus = sorted(os.sched_getaffinity(0))
-    os.sched_setaffinity(0, {cpus[0]})
-    print(f"machine: {platform.machine()} {platform.processor() or ''} {os.cpu_count()} cpus, "
-          f"cpu {cpus[0]} used; python {platform.python_version()}")
-    pipeline = SpeechPipeline.from_config(args.config, engine=args.engine)
+    pipeline = pipeline_on_one_core(args)
     with tempfile.TemporaryDirectory() as name:
         tmp = Path(name)
-        for split, voices in (("tune", TUNE_VOICES), ("heldout", HELDOUT_VOICES)):
-            if args.split not in ("both", split):
-                continue
+        for split, voices in selected_splits(args):
             rng = np.random.default_rng(23)
             missed: collections.Counter[str] = collections.Counter()
             said: collections.Counter[str] = collections.Counter()
