@@ -6,9 +6,10 @@ nearest command ("robot, what time is it" -> walk). Whisper writes what it heard
 word that is not a command word becomes the gate's garbage word ``<other>`` and the gate
 refuses "robot, what time is it" as ``unexpected_words``; the NLU only ever sees texts made of
 command words. What it misheard by one sound ("Robot, work forward.") is read as the phrase it
-sounds nearest, when that is near and clear (``phonetic_match``). The prompt (the intents' first phrases, "Robot, stand up. Robot, sit down.
-...", as Whisper's previous text) is what makes it hear "robot" and the command words in
-voices it would otherwise write as "Row that..." (docs/speech.md).
+sounds nearest, when that is near and clear (``phonetic_match``). The prompt (the intents'
+first phrases, "Robot, stand up. Robot, sit down. ...", as Whisper's previous text) is what
+makes it hear "robot" and the command words in voices it would otherwise write as "Row
+that..." (docs/speech.md).
 
 It is not streaming: Whisper needs the whole utterance. To keep the endpointer's short
 hangover (which needs a partial hypothesis), the engine decodes once as soon as the last
