@@ -242,8 +242,7 @@ class WhisperRecognizer:
                 log.info("speech: whisper wrote %r but p(no speech)=%.2f: nothing",
                          result.text, result.no_speech_prob)
             return ()
-        heard = self._read_stop_spelling(
-            collapse_wake_segments(self._heard_words(result.text), self.wake_words))
+        heard = self._reading(result.text)
         # After the last wake word: the command the gate will see, and a stop word in it.
         after_wake = self._last_wake(heard) + len(self.wake_words)
         stop = None if after_wake < len(self.wake_words) else next(
@@ -272,6 +271,12 @@ class WhisperRecognizer:
                              "(a stop is read among other words)", result.text, stop)
                 words = [*words[:after_wake], stop]
         return tuple(Word(w, confidence) for w in self._exact(words))
+
+    def _reading(self, text: str) -> list[str]:
+        """Whisper's text as the words it stands for: the wake word's and the stop words'
+        spellings read as them, copies of one command collapsed."""
+        return self._read_stop_spelling(
+            collapse_wake_segments(self._heard_words(text), self.wake_words))
 
     def _heard_words(self, text: str) -> list[str]:
         """Whisper's text as words, the wake word's spellings with an "s" read as it."""
@@ -395,8 +400,7 @@ class WhisperRecognizer:
             return words
         if not self._said_after_wake([w.text for w in words]):
             return words
-        heard = self._said_after_wake(self._read_stop_spelling(
-            collapse_wake_segments(self._heard_words(result.text), self.wake_words)))
+        heard = self._said_after_wake(self._reading(result.text))
         match = self._by_sound.nearest(heard) if heard else None
         if match is None or not match.accepted:
             return words

@@ -18,7 +18,7 @@ from __future__ import annotations
 import csv
 import math
 import sys
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TextIO
@@ -97,7 +97,8 @@ def read_manifest(path: str | Path) -> list[ManifestRow]:
     return rows
 
 
-def edit_distance(ref: list[str], hyp: list[str]) -> int:
+def edit_distance(ref: Sequence[str], hyp: Sequence[str]) -> int:
+    """Levenshtein distance of two sequences (words for WER; phones in phonetic_match)."""
     prev = list(range(len(hyp) + 1))
     for i, r in enumerate(ref, 1):
         cur = [i] + [0] * len(hyp)

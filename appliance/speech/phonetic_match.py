@@ -12,7 +12,8 @@ is among the words themselves.
 
 Why hand-written: the lookup is a binary search in the memory-mapped dictionary (sorted by
 word) rather than a dict of its 135 000 words, which would cost the voice process about 20 MB
-for the handful of words an utterance has; the distance is a plain Levenshtein over phones.
+for the handful of words an utterance has. The distance is the evaluation's word edit
+distance (``evaluation.edit_distance``), over phones.
 """
 
 from __future__ import annotations
@@ -23,6 +24,8 @@ import mmap
 import os
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
+
+from appliance.speech.evaluation import edit_distance
 
 #: A phrase is the nearest only when at most this share of its phones must change (1 in 4:
 #: "haul" for "halt"), and the nearest phrase of any other intent is MIN_MARGIN farther.
@@ -96,17 +99,6 @@ class Pronunciations:
         return tuple(out)
 
 
-def phone_distance(a: Sequence[str], b: Sequence[str]) -> int:
-    """Levenshtein distance (insert, delete, substitute one phone)."""
-    prev = list(range(len(b) + 1))
-    for i, x in enumerate(a, 1):
-        cur = [i]
-        for j, y in enumerate(b, 1):
-            cur.append(min(prev[j] + 1, cur[j - 1] + 1, prev[j - 1] + (x != y)))
-        prev = cur
-    return prev[-1]
-
-
 @dataclasses.dataclass(frozen=True)
 class PhoneticMatch:
     intent: str
@@ -141,7 +133,7 @@ class PhraseMatcher:
         heard = self._pron.spell(words)
         if not heard:
             return None
-        scored = sorted((phone_distance(heard, phones) / len(phones), phrase, intent)
+        scored = sorted((edit_distance(heard, phones) / len(phones), phrase, intent)
                         for phrase, intent, phones in self._phrases)
         if not scored:
             return None

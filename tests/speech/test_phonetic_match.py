@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from appliance.speech.engine_whisper import OTHER_TOKEN, WhisperRecognizer
+from appliance.speech.evaluation import edit_distance
 from appliance.speech.grammar import CommandVocabulary
 from appliance.speech.nlu import default_dataset_path, load_dataset
 from appliance.speech.phonetic_match import (
@@ -17,7 +18,6 @@ from appliance.speech.phonetic_match import (
     PhraseMatcher,
     Pronunciations,
     default_dictionary,
-    phone_distance,
 )
 from appliance.speech.whisper_model import WhisperResult
 from tests.speech.test_whisper_engine import ScriptedModel
@@ -64,12 +64,12 @@ def test_the_shipped_dictionary_agrees_with_a_full_read_of_it():
     assert all(pron.phones(w) == first[w] for w in [*pick, words[0], words[-1]])
 
 
-def test_phone_distance_is_levenshtein():
-    assert phone_distance("abc", "abc") == 0
-    assert phone_distance("abc", "abd") == 1
-    assert phone_distance("abc", "ab") == 1
-    assert phone_distance("", "abc") == 3
-    assert phone_distance("kitten", "sitting") == 3
+def test_the_phone_distance_is_levenshtein():
+    assert edit_distance("abc", "abc") == 0
+    assert edit_distance("abc", "abd") == 1
+    assert edit_distance("abc", "ab") == 1
+    assert edit_distance("", "abc") == 3
+    assert edit_distance("kitten", "sitting") == 3
 
 
 @pytest.fixture(scope="module")
