@@ -47,8 +47,15 @@ NOISES = (("fan", 10.0), ("fan", 5.0), ("babble", 10.0))
 
 def fired(pipeline: SpeechPipeline, voice: Voice, text: str, tmp: Path,
           noise: tuple[str, float, np.random.Generator] | None = None) -> list[str]:
-    speech = synthesize(voice, text, tmp)
-    audio, _ = _place(speech, 0.5, 0.6)
+    return fired_by_speech(pipeline, synthesize(voice, text, tmp), tmp, noise)
+
+
+def fired_by_speech(pipeline: SpeechPipeline, speech: np.ndarray, tmp: Path,
+                    noise: tuple[str, float, np.random.Generator] | None = None,
+                    tail_s: float = 0.6) -> list[str]:
+    """The intents ``speech`` fires, placed after 0.5 s of silence and before ``tail_s``,
+    with ``noise`` (kind, SNR, generator) over all of it."""
+    audio, _ = _place(speech, 0.5, tail_s)
     if noise is not None:
         kind, snr_db, rng = noise
         audio = _mix(audio, make_noise(kind, len(audio), rng, tmp), snr_db,

@@ -25,18 +25,14 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
-from speech_near_misses import add_common_arguments, pipeline_on_one_core, selected_splits
-
-from appliance.speech.capture import split_frames
-from appliance.speech.evalset import (
-    _mix,
-    _place,
-    _to_int16,
-    active_power,
-    make_noise,
-    synthesize,
+from speech_near_misses import (
+    add_common_arguments,
+    fired_by_speech,
+    pipeline_on_one_core,
+    selected_splits,
 )
-from appliance.speech.pipeline import SpeechPipeline
+
+from appliance.speech.evalset import active_power, synthesize
 from appliance.speech.tts import Voice
 
 SAMPLE_RATE_HZ = 16000
@@ -67,18 +63,6 @@ def paused(parts: list[np.ndarray], pause_s: float) -> np.ndarray:
             out.append(gap)
         out.append(part / (np.sqrt(active_power(part)) + 1e-12))
     return np.concatenate(out)
-
-
-def fired(pipeline: SpeechPipeline, speech: np.ndarray, noise: tuple[float, np.random.Generator,
-          Path] | None) -> list[str]:
-    audio, _ = _place(speech, 0.5, 0.8)
-    if noise is not None:
-        snr_db, rng, tmp = noise
-        audio = _mix(audio, make_noise("fan", len(audio), rng, tmp), snr_db,
-                     active_power(speech))
-    pipeline.reset()
-    return [e.intent for e in pipeline.process(split_frames(_to_int16(audio)))
-            if e.intent is not None]
 
 
 def cases(voice: Voice, tmp: Path) -> list[tuple[str, str, list[np.ndarray], float]]:
@@ -113,8 +97,8 @@ def main() -> int:
             for voice in voices:
                 for condition, intent, parts, pause_s in cases(voice, tmp):
                     speech = paused(parts, pause_s)
-                    for noise in (None, (10.0, rng, tmp)):
-                        got = fired(pipeline, speech, noise)
+                    for noise in (None, ("fan", 10.0, rng)):
+                        got = fired_by_speech(pipeline, speech, tmp, noise, tail_s=0.8)
                         where = "clean" if noise is None else "fan 10 dB"
                         for key in (f"{condition}, {where}", where, "all"):
                             said[key] += 1
