@@ -259,9 +259,19 @@ class WhisperRecognizer:
         floor = MIN_UNPROMPTED_P if final else MIN_UNPROMPTED_P_PARTIAL
         if support is not None and support < floor:
             if final:
+                # Nothing, not the wake word alone: a copy of the prompt is no evidence that
+                # "robot" was said either, and the wake word alone would arm the gate for the
+                # next utterance. In babble Whisper writes such copies every few seconds, and
+                # a bystander's "slow down" after one fired (benchmarks/
+                # speech_background_commands.py). A lone "robot" is written "Robot." and
+                # still arms (all of the paused benchmark's lone wake words on the tune
+                # voices were).
                 log.info("speech: whisper wrote %r, but without the prompt its command words "
-                         "have p=%.3f (< %.3f): taken as the wake word alone", result.text,
-                         support, floor)
+                         "have p=%.3f (< %.3f): copied from the prompt, nothing heard",
+                         result.text, support, floor)
+                return ()
+            # The partial keeps the wake word: the endpointer then waits the long hangover
+            # for a command after "robot," and a prompt in the headset is cut for it.
             words = [w for w in words if w in self.wake_words][: len(self.wake_words)]
         elif stop is not None:
             said = " ".join(w for w in words[after_wake:] if w not in self.vocab.fillers)

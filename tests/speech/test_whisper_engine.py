@@ -265,7 +265,9 @@ def test_command_words_the_audio_does_not_support_leave_the_wake_word_alone(monk
     rec = WhisperRecognizer(_vocab(), model=ScriptedModel(copied))  # type: ignore[arg-type]
     assert rec.command_support(copied) == pytest.approx(0.005)
     _speak(rec, 50, 20)
-    assert [w.text for w in rec.finish().words] == ["robot"]  # arms the gate, moves nothing
+    # Nothing: a copy of the prompt is no evidence of the wake word either, and the wake
+    # word alone would arm the gate for whatever is said next.
+    assert [w.text for w in rec.finish().words] == []
     said = dataclasses.replace(copied, unprompted=((" Robot", 0.0), (" stop", 0.6),
                                                    (" moving", 0.3), (".", 0.4)))
     rec = WhisperRecognizer(_vocab(), model=ScriptedModel(said))  # type: ignore[arg-type]
