@@ -261,11 +261,10 @@ class WhisperRecognizer:
             if final:
                 # Nothing, not the wake word alone: a copy of the prompt is no evidence that
                 # "robot" was said either, and the wake word alone would arm the gate for the
-                # next utterance. In babble Whisper writes such copies every few seconds, and
-                # a bystander's "slow down" after one fired (benchmarks/
-                # speech_background_commands.py). A lone "robot" is written "Robot." and
-                # still arms (all of the paused benchmark's lone wake words on the tune
-                # voices were).
+                # next utterance. In babble such copies armed it 7-24 times in 3 minutes, and
+                # once a bystander's "slow down" fired in the window (benchmarks/
+                # speech_background_commands.py, docs/speech.md). A lone "robot" is written
+                # "Robot." and still arms.
                 log.info("speech: whisper wrote %r, but without the prompt its command words "
                          "have p=%.3f (< %.3f): copied from the prompt, nothing heard",
                          result.text, support, floor)
