@@ -309,10 +309,15 @@ class WhisperRecognizer:
         those words get p < 0.02, while words that were said keep theirs (the demo's "stop":
         0.68). The wake word and fillers are not counted: without the prompt Whisper finds
         "robot" improbable in any voice."""
-        probs = [p for token, p in result.unprompted
-                 if (word := token.strip().lower().strip(".,?!")) and word.isalpha()
-                 and word not in self._skip_words]
+        probs = self._command_token_probs(result)
         return float(np.mean(probs)) if probs else None
+
+    def _command_token_probs(self, result: WhisperResult) -> list[float]:
+        """The probabilities ``command_support`` averages: every token of a word that is
+        neither the wake word nor a filler, with the prompt taken away."""
+        return [p for token, p in result.unprompted
+                if (word := token.strip().lower().strip(".,?!")) and word.isalpha()
+                and word not in self._skip_words]
 
     def _last_wake(self, words: list[str]) -> int:
         """Index of the last wake word ("robot ... robot stop": the gate takes that one), -1
@@ -402,9 +407,10 @@ class WhisperRecognizer:
     def _nearest_by_sound(self, result: WhisperResult, words: tuple[Word, ...]
                           ) -> tuple[Word, ...]:
         """A text with the wake word and words after it that are no command phrase: the
-        phrase that sounds nearest, when it is near and clear (``phonetic_match``). Not for
-        a text refused as unsure (no words) or cut to the wake word alone (a command copied
-        from the prompt)."""
+        phrase that sounds nearest, when it is near and clear (``phonetic_match``) and every
+        word of the text was heard (each token's probability without the prompt at least
+        ``MIN_UNPROMPTED_P``). Not for a text refused as unsure or copied from the prompt (no
+        words), or cut to the wake word alone (a partial)."""
         if self._by_sound is None or not words:
             return words
         if not self._said_after_wake([w.text for w in words]):
@@ -412,6 +418,17 @@ class WhisperRecognizer:
         heard = self._said_after_wake(self._reading(result.text))
         match = self._by_sound.nearest(heard) if heard else None
         if match is None or not match.accepted:
+            return words
+        weakest = min(self._command_token_probs(result), default=None)  # None: not measured
+        if weakest is not None and weakest < MIN_UNPROMPTED_P:
+            # Every word read by its sound must have been heard: the mean of
+            # ``command_support`` lets one copied word through beside a heard one. A lone
+            # "robot" of Pico en-US was written "Robot. Robot, roll forward." ("forward":
+            # p=0.0004, the mean 0.20) and read as "go forward": a walk from the wake word
+            # alone (benchmarks/speech_paused_commands.py).
+            log.info("speech: whisper wrote %r; it sounds nearest %r, but a word of it has "
+                     "p=%.4f without the prompt (< %.3f): copied, not read by its sound",
+                     result.text, match.phrase, weakest, MIN_UNPROMPTED_P)
             return words
         log.info("speech: whisper wrote %r (mean log p %.2f), no command; it sounds nearest "
                  "%r (%.2f of its phones differ, %.2f nearer than another intent's phrase): "

@@ -141,9 +141,36 @@ def test_the_engine_reads_a_misheard_command_by_its_sound_and_logs_it(caplog):
 @pytest.mark.parametrize(("text", "logprob", "support", "words"), [
     ("Work forward.", -0.2, 0.5, [OTHER_TOKEN, "forward"]),  # no wake word: nothing fires
     ("Robot, work forward.", -1.5, 0.5, []),       # too unsure: refused before any reading
-    ("Robot, work forward.", -0.2, 0.0, ["robot"]),  # copied, not said: the wake word alone
+    ("Robot, work forward.", -0.2, 0.0, []),  # copied, not said: nothing heard
     ("Robot, stay here.", -0.2, 0.5, ["robot", "stay", "here", OTHER_TOKEN]),  # a near miss
 ])
 def test_the_reading_by_sound_adds_nothing_where_the_text_is_refused(text, logprob, support,
                                                                      words):
     assert _finish(text, logprob, support) == words
+
+
+def test_a_text_with_one_copied_word_is_not_read_by_its_sound(caplog):
+    """A lone "robot" of Pico en-US, written "Robot. Robot, roll forward.": "roll" has p=0.39
+    without the prompt, "forward" 0.0004, the mean 0.2 passes the support check, and "roll
+    forward" is 0.25 from "go forward". Read by its sound it was a walk from the wake word
+    alone; each word must have been heard."""
+    vocab = CommandVocabulary.from_intents(load_dataset(default_dataset_path()).intents,
+                                           "robot")
+
+    def finish(forward_p: float) -> list[str]:
+        unprompted = ((" Robot", 0.07), (".", 0.22), (" Robot", 0.09), (",", 0.01),
+                      (" roll", 0.39), (" forward", forward_p), (".", 0.83))
+        rec = WhisperRecognizer(vocab, model=ScriptedModel(  # type: ignore[arg-type]
+            WhisperResult("Robot. Robot, roll forward.", "", -0.45, 0.0, unprompted)))
+        rec.start()
+        for _ in range(50):
+            rec.feed(np.full(160, 8000, np.int16))
+        for _ in range(20):
+            rec.feed(np.full(160, 10, np.int16))
+        return [w.text for w in rec.finish().words]
+
+    with caplog.at_level(logging.INFO, logger="appliance.speech.engine_whisper"):
+        copied = finish(0.0004)
+    assert "walk" not in copied and "go" not in copied and OTHER_TOKEN in copied
+    assert "copied, not read by its sound" in caplog.text
+    assert finish(0.3) == ["robot", "go", "forward"]  # both words heard: read by its sound
