@@ -118,10 +118,14 @@ def test_a_word_the_dictionary_lacks_gives_no_match(matcher):
     assert matcher.nearest([]) is None
 
 
-def _finish(text: str, logprob: float = -0.2, support: float = 0.5) -> list[str]:
+def _finish(text: str, logprob: float = -0.2, support: float = 0.5,
+            unprompted: tuple[tuple[str, float], ...] | None = None) -> list[str]:
+    """What the engine reads from ``text``; every word has probability ``support`` without
+    the prompt unless ``unprompted`` gives each token's."""
     vocab = CommandVocabulary.from_intents(load_dataset(default_dataset_path()).intents,
                                            "robot")
-    unprompted = tuple((f" {w}", support) for w in text.split())
+    if unprompted is None:
+        unprompted = tuple((f" {w}", support) for w in text.split())
     rec = WhisperRecognizer(vocab, model=ScriptedModel(  # type: ignore[arg-type]
         WhisperResult(text, "", logprob, 0.0, unprompted)))
     rec.start()
@@ -154,20 +158,10 @@ def test_a_text_with_one_copied_word_is_not_read_by_its_sound(caplog):
     without the prompt, "forward" 0.0004, the mean 0.2 passes the support check, and "roll
     forward" is 0.25 from "go forward". Read by its sound it was a walk from the wake word
     alone; each word must have been heard."""
-    vocab = CommandVocabulary.from_intents(load_dataset(default_dataset_path()).intents,
-                                           "robot")
-
     def finish(forward_p: float) -> list[str]:
-        unprompted = ((" Robot", 0.07), (".", 0.22), (" Robot", 0.09), (",", 0.01),
-                      (" roll", 0.39), (" forward", forward_p), (".", 0.83))
-        rec = WhisperRecognizer(vocab, model=ScriptedModel(  # type: ignore[arg-type]
-            WhisperResult("Robot. Robot, roll forward.", "", -0.45, 0.0, unprompted)))
-        rec.start()
-        for _ in range(50):
-            rec.feed(np.full(160, 8000, np.int16))
-        for _ in range(20):
-            rec.feed(np.full(160, 10, np.int16))
-        return [w.text for w in rec.finish().words]
+        return _finish("Robot. Robot, roll forward.", -0.45, unprompted=(
+            (" Robot", 0.07), (".", 0.22), (" Robot", 0.09), (",", 0.01), (" roll", 0.39),
+            (" forward", forward_p), (".", 0.83)))
 
     with caplog.at_level(logging.INFO, logger="appliance.speech.engine_whisper"):
         copied = finish(0.0004)
