@@ -26,12 +26,11 @@ from pathlib import Path
 import numpy as np
 from speech_near_misses import add_common_arguments, pipeline_on_one_core, selected_splits
 
-from appliance.speech.capture import split_frames
+from appliance.speech.capture import SAMPLE_RATE_HZ, split_frames
 from appliance.speech.evalset import BABBLE_SENTENCES, active_power, synthesize
 from appliance.speech.pipeline import SpeechPipeline
 from appliance.speech.tts import Voice
 
-SAMPLE_RATE_HZ = 16000
 #: What others in the room say: the wearer's commands, and sentences around them, no wake word.
 OTHERS_SAY = ("stand up", "walk forward", "sit down", "stop", "keep moving", "slow down",
               "speed up", "let's walk", "stand up please", "you can sit down now")
@@ -40,13 +39,10 @@ CONDITIONS = ((10.0, None), (10.0, -6.0), (10.0, 0.0), (5.0, -6.0))
 TALKERS = 6
 
 
-def babble(voices: tuple[Voice, ...], n: int, rng: np.random.Generator, tmp: Path
-           ) -> np.ndarray:
-    """Six talkers, each the split's voices saying ``BABBLE_SENTENCES`` in a random order
-    with short gaps, unit power. Not the eval set's babble: that is a 12 s loop, and a
-    firing in it would come back every 12 s."""
-    clips = [synthesize(v, t, tmp) for v in voices for t in BABBLE_SENTENCES]
-    clips = [c / np.sqrt(active_power(c)) for c in clips]
+def babble(clips: list[np.ndarray], n: int, rng: np.random.Generator) -> np.ndarray:
+    """Six talkers, each saying ``clips`` (unit power) in a random order with short gaps,
+    unit power. Not the eval set's babble: that is a 12 s loop, and a firing in it would
+    come back every 12 s."""
     x = np.zeros(n)
     for talker in range(TALKERS):
         t = int(rng.integers(0, SAMPLE_RATE_HZ))
@@ -58,14 +54,15 @@ def babble(voices: tuple[Voice, ...], n: int, rng: np.random.Generator, tmp: Pat
     return x / np.sqrt(np.mean(x**2))
 
 
-def room(voices: tuple[Voice, ...], babble_db: float, talk_db: float | None, minutes: float,
-         rng: np.random.Generator, tmp: Path) -> tuple[np.ndarray, int]:
+def room(voices: tuple[Voice, ...], wearer: np.ndarray, clips: list[np.ndarray],
+         babble_db: float, talk_db: float | None, minutes: float, rng: np.random.Generator,
+         tmp: Path) -> tuple[np.ndarray, int]:
     """The room's sound at the headset as 16-bit samples (at the eval set's scale: the
-    nominal wearer's loudest at half of full scale) and how many commands others said in it."""
-    wearer = synthesize(voices[0], "robot, stand up", tmp)
+    nominal ``wearer``'s loudest at half of full scale) and how many commands others said
+    in it."""
     level = active_power(wearer)
     n = int(minutes * 60 * SAMPLE_RATE_HZ)
-    x = babble(voices, n, rng, tmp) * np.sqrt(level / 10 ** (babble_db / 10))
+    x = babble(clips, n, rng) * np.sqrt(level / 10 ** (babble_db / 10))
     said = 0
     t = int(1.5 * SAMPLE_RATE_HZ)
     while talk_db is not None and t < n - 3 * SAMPLE_RATE_HZ:
@@ -89,9 +86,13 @@ def main() -> int:
         tmp = Path(name)
         for split, voices in selected_splits(args):
             rng = np.random.default_rng(8)
+            wearer = synthesize(voices[0], "robot, stand up", tmp)
+            clips = [c / np.sqrt(active_power(c)) for c in
+                     (synthesize(v, t, tmp) for v in voices for t in BABBLE_SENTENCES)]
             fired_total = 0
             for babble_db, talk_db in CONDITIONS:
-                pcm, said = room(voices, babble_db, talk_db, args.minutes, rng, tmp)
+                pcm, said = room(voices, wearer, clips, babble_db, talk_db, args.minutes, rng,
+                                 tmp)
                 pipeline.reset()
                 events = list(pipeline.process(split_frames(pcm)))
                 fired = [(e.intent, e.text) for e in events if e.intent is not None]

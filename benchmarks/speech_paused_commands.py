@@ -32,10 +32,10 @@ from speech_near_misses import (
     selected_splits,
 )
 
+from appliance.speech.capture import SAMPLE_RATE_HZ
 from appliance.speech.evalset import active_power, synthesize
 from appliance.speech.tts import Voice
 
-SAMPLE_RATE_HZ = 16000
 #: The first phrase of each intent in the paper's list: what a wearer is taught to say.
 COMMANDS = (("keep moving", "maintain"), ("stand up", "stand"), ("sit down", "sit"),
             ("stop", "stop"), ("walk forward", "walk"), ("slow down", "slow_down"),

@@ -410,7 +410,7 @@ class WhisperRecognizer:
         phrase that sounds nearest, when it is near and clear (``phonetic_match``) and every
         word of the text was heard (each token's probability without the prompt at least
         ``MIN_UNPROMPTED_P``). Not for a text refused as unsure or copied from the prompt (no
-        words), or cut to the wake word alone (a partial)."""
+        words)."""
         if self._by_sound is None or not words:
             return words
         if not self._said_after_wake([w.text for w in words]):
