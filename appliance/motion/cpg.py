@@ -18,6 +18,17 @@ evaluated at the stage times. The stiffest part is the critically damped omega/r
 (poles at -beta/2 = -15.7 /s, h*|pole| = 0.16, well inside RK4's stability region); the global
 error against RK4 at 10 kHz over 10 s (a speed change and a 0.7 rad kick) is 6e-13 rad in phase
 (tests/motion/test_cpg.py asserts < 1e-6).
+Ramp in the speed dynamics (a correction of eqs. 2-3). The paper multiplies the accelerations
+by lambda: ``omega'' = lambda beta (beta/4 (Omega - omega) - omega')``. That is critically
+damped only at lambda = 1; its damping ratio is sqrt(lambda), so a speed command during the
+ramp (lambda < 1) overshoots (at lambda = 0.05, two "speed up"s drove omega to 2.31 rad/s,
+past the 2.1 rad/s limit), and a velocity left when lambda reaches 0 keeps omega drifting.
+We read lambda as a rate of time instead: with s the ramp-scaled time (ds/dt = lambda),
+``d omega/dt = lambda u`` and ``du/dt = lambda beta (beta/4 (Omega - omega) - u)``. In s this
+is the paper's critically damped system for every lambda, so it never overshoots a target set
+from rest or beyond the target it was heading for; at lambda = 1 it is the paper's equation;
+at lambda = 0 it is frozen. As a last guarantee, ``step`` clamps omega and r to the safe range
+(stopping their motion there), so no ramp shape can carry the gait outside it.
 Speed updates, eqs. (2)-(3): Omega_n = Omega_{n-1} +/- c_theta and A_n = A_{n-1} +/- c_r, kept
 as equations but with safe constants and a safe range: a command that would leave
 [omega_min, omega_max] x [amplitude_min, amplitude_max] is refused with a reason.
@@ -45,7 +56,11 @@ class SpeedChange:
 
 
 class Cpg:
-    """State: phases theta (6), omega, d omega/dt, r, dr/dt, and the targets Omega_n, A_n."""
+    """State: phases theta (6), omega, d omega/ds, r, dr/ds, and the targets Omega_n, A_n.
+
+    ``omega_dot`` and ``r_dot`` are rates in the ramp-scaled time s (ds/dt = lambda); the rate
+    in real time is lambda times them.
+    """
 
     def __init__(self, config: CpgConfig) -> None:
         self.config = config
@@ -109,7 +124,7 @@ class Cpg:
         bw, br = c.beta_omega, c.beta_r
         om_dd = lam * bw * (bw / 4.0 * (self.omega_target - om) - om_d)
         r_dd = lam * br * (br / 4.0 * (self.amplitude_target - r) - r_d)
-        return d_theta, om_d, om_dd, r_d, r_dd
+        return d_theta, lam * om_d, om_dd, lam * r_d, r_dd
 
     def step(self, dt_s: float, lam0: float, lam_mid: float, lam1: float) -> None:
         """One RK4 step; ``lam*`` is the ramp at the start, middle and end of the step."""
@@ -133,10 +148,26 @@ class Cpg:
         self.omega_dot = omd + w * (k1[2] + 2 * k2[2] + 2 * k3[2] + k4[2])
         self.r = r + w * (k1[3] + 2 * k2[3] + 2 * k3[3] + k4[3])
         self.r_dot = rd + w * (k1[4] + 2 * k2[4] + 2 * k3[4] + k4[4])
+        self._clamp_to_safe_range()
         # keep phases bounded for long runs without changing sin/cos of them
         if abs(self.theta[0]) > 1e4:
             shift = 2 * math.pi * math.floor(self.theta[0] / (2 * math.pi))
             self.theta = [t - shift for t in self.theta]
+
+    def _clamp_to_safe_range(self) -> None:
+        """Hold omega and r inside the range ``propose_speed`` enforces on the targets.
+
+        The dynamics above do not leave it in exact arithmetic; this keeps rounding and any
+        future ramp shape from doing so, and stops the motion at the bound instead of letting it
+        press on.
+        """
+        c = self.config
+        if self.omega > c.omega_max_rad_s or self.omega < c.omega_min_rad_s:
+            self.omega = min(max(self.omega, c.omega_min_rad_s), c.omega_max_rad_s)
+            self.omega_dot = 0.0
+        if self.r > c.amplitude_max or self.r < c.amplitude_min:
+            self.r = min(max(self.r, c.amplitude_min), c.amplitude_max)
+            self.r_dot = 0.0
 
     def theta_array(self) -> np.ndarray:
         return np.array(self.theta)

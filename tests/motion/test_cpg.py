@@ -130,3 +130,45 @@ def test_smooth_ramp_has_flat_ends() -> None:
     assert (smooth_ramp(1.0) - smooth_ramp(1.0 - h)) / h < 1e-5
     xs = np.linspace(0, 1, 101)
     assert np.all(np.diff([smooth_ramp(x) for x in xs]) >= 0)
+
+
+@pytest.mark.parametrize("lam", [1.0, 0.5, 0.2, 0.05])
+def test_speed_change_during_the_ramp_never_overshoots(cfg, lam) -> None:
+    # the paper's form is damped by sqrt(lambda): at lambda 0.05 two "speed up"s drove omega
+    # to 2.31 rad/s (limit 2.1) and r to 1.149 (limit 1.1)
+    cpg = Cpg(cfg.cpg)
+    for _ in range(2):
+        cpg.apply_speed(cpg.propose_speed("speed_up"))
+    top_omega = cfg.cpg.omega0_rad_s + 2 * cfg.cpg.c_theta_rad_s
+    top_r = cfg.cpg.amplitude0 + 2 * cfg.cpg.c_r
+    om, r = [], []
+    for _ in range(int(3.0 / lam / 0.01)):
+        cpg.step(0.01, lam, lam, lam)
+        om.append(cpg.omega)
+        r.append(cpg.r)
+    assert max(om) <= top_omega + 1e-12 and max(r) <= top_r + 1e-12
+    assert om[-1] == pytest.approx(top_omega, abs=1e-3)
+
+
+def test_speed_dynamics_stop_when_the_ramp_reaches_zero(cfg) -> None:
+    # a speed change just before the end of the ramp leaves a rate; with the paper's form it
+    # kept omega drifting while lambda = 0
+    cpg = Cpg(cfg.cpg)
+    cpg.apply_speed(cpg.propose_speed("speed_up"))
+    for k in range(50):
+        lam0, lam1 = 1.0 - smooth_ramp(k / 50), 1.0 - smooth_ramp((k + 1) / 50)
+        cpg.step(0.01, lam0, 1.0 - smooth_ramp((k + 0.5) / 50), lam1)
+    frozen = cpg.omega
+    for _ in range(200):
+        cpg.step(0.01, 0.0, 0.0, 0.0)
+    assert cpg.omega == frozen
+    assert cfg.cpg.omega0_rad_s < frozen < cfg.cpg.omega0_rad_s + cfg.cpg.c_theta_rad_s
+
+
+def test_state_outside_the_safe_range_is_clamped_and_stopped(cfg) -> None:
+    cpg = Cpg(cfg.cpg)
+    cpg.omega, cpg.omega_dot = cfg.cpg.omega_max_rad_s + 0.3, 5.0
+    cpg.r, cpg.r_dot = cfg.cpg.amplitude_min - 0.2, -5.0
+    cpg.step(0.01, 1.0, 1.0, 1.0)
+    assert cpg.omega == cfg.cpg.omega_max_rad_s and cpg.omega_dot == 0.0
+    assert cpg.r == cfg.cpg.amplitude_min and cpg.r_dot == 0.0

@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from appliance.motion.fsm import INTENTS, TRANSITIONS
@@ -28,6 +28,9 @@ events = st.lists(
 @settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow,
                                                                    HealthCheck.function_scoped_fixture])
 @given(script=events, start=st.sampled_from(["sit", "stand", "mid"]))
+# found by Hypothesis: two "speed up"s during the initiation ramp overshot the amplitude limit
+@example(script=[(2.0, "walk"), (0.0, "speed_up"), (0.0, "speed_up"), (1.0, "stop")],
+         start="stand")
 def test_random_sessions_are_safe(cfg, script, start) -> None:
     start_q = {"sit": None, "stand": np.zeros(6),
                "mid": np.array([40.0, 45, 3, 40, 45, 3])}[start]
