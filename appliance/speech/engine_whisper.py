@@ -77,6 +77,13 @@ MIN_AVG_LOGPROB_STOP = -1.1
 # 43 / 29 / 36 %, no false activation in any.
 MIN_UNPROMPTED_P = 0.005
 MIN_UNPROMPTED_P_PARTIAL = 0.05
+# A wake word that begins the text counts as said only if the unprompted alignment gives it
+# at least this many encoder frames (20 ms each) of the audio. Whisper writes "Robot, stop."
+# for a lone "up" (the end of "robot, speed ... up" said with a pause), copying the wake word
+# from the prompt: the copy is squeezed into one frame. On the tune voices (docs/speech.md)
+# 78 of 1350 decodings that began with the wake word gave it 0-3 frames, all copies of the
+# prompt's pattern, the rest 6 or more, a said one 20 or more. Nobody says "robot" in 100 ms.
+MIN_WAKE_FRAMES = 5
 # A command read at a pause ends the utterance after the short hangover only when Whisper is
 # this sure of it (stop always does); otherwise the long hangover, and the same decoding if
 # nothing more is said. In noise the endpointer takes a gap between words for the end:
@@ -279,7 +286,48 @@ class WhisperRecognizer:
                     log.info("speech: whisper wrote %r: %r after the wake word, taken as stop "
                              "(a stop is read among other words)", result.text, stop)
                 words = [*words[:after_wake], stop]
-        return tuple(Word(w, confidence) for w in self._exact(words))
+        words = self._exact(words)
+        if final and self._wake_copied(result):
+            # Read as if it were said (stop first, exact phrases), then without it: the gate
+            # takes the rest only in the window a said "robot" armed.
+            log.info("speech: whisper wrote %r, but its wake word has %d ms of the audio "
+                     "(< %d ms): copied from the prompt, read without it", result.text,
+                     20 * (self._wake_frames(result) or 0), 20 * MIN_WAKE_FRAMES)
+            words = [w for w in words if w not in self.wake_words]
+        return tuple(Word(w, confidence) for w in words)
+
+    def _wake_frames(self, result: WhisperResult) -> int | None:
+        """The encoder frames the unprompted alignment gave a wake word that begins the text;
+        None when the text does not begin with it or the alignment was not measured.
+
+        Only at the start: there the alignment's path begins, and a said "robot" takes the
+        lead-in with it (25 frames or more on the tune voices), while a copy gets one. Later
+        in a text the path is squeezed by what came before: "Let us know if Robot, please
+        keep moving." (a noise step, then a said command) gave its wake word one frame."""
+        if not result.unprompted_frames or len(result.unprompted_frames) != len(
+                result.unprompted):
+            return None
+        # Group the tokens into words (a token with a leading space starts one); count only
+        # the letters' tokens: a comma after a copied "Robot" was given 11 frames.
+        words: list[tuple[str, int]] = []
+        for (token, _), n in zip(result.unprompted, result.unprompted_frames, strict=True):
+            letters = token.strip()
+            if not letters.isalpha():
+                if words:
+                    words.append(("", 0))  # punctuation ends the word
+                continue
+            if token.startswith(" ") or not words or not words[-1][0]:
+                words.append((letters.lower(), n))
+            else:
+                words[-1] = (words[-1][0] + letters.lower(), words[-1][1] + n)
+        said = [(w, n) for w, n in words if w]
+        if not said or self._wake_spellings.get(said[0][0], said[0][0]) != self.wake_words[0]:
+            return None
+        return said[0][1]
+
+    def _wake_copied(self, result: WhisperResult) -> bool:
+        frames = self._wake_frames(result)
+        return frames is not None and frames < MIN_WAKE_FRAMES
 
     def _reading(self, text: str) -> list[str]:
         """Whisper's text as the words it stands for: the wake word's and the stop words'
@@ -354,7 +402,8 @@ class WhisperRecognizer:
         """For an utterance without a command: the wearer's takes when a profile is active,
         then other voices' takes (``voice_bank``) when they are loaded, those only when
         Whisper wrote the wake word (without it nothing may fire)."""
-        wake = self._last_wake(self._heard_words(result.text)) >= 0
+        wake = self._last_wake(self._heard_words(result.text)) >= 0 and not \
+            self._wake_copied(result)
         if self.templates is not None:
             rescued = self._rescue(result, words, self.templates, "the wearer's", WEARER_RULE,
                                    WEARER_SURE_RULE if wake else None)

@@ -83,6 +83,10 @@ class WhisperResult:
     # The encoder's states of the utterance (frames of 20 ms, 384 numbers; the padding cut
     # off): what a wearer's templates are compared with (wearer_templates).
     encoded: np.ndarray | None = dataclasses.field(default=None, compare=False, repr=False)
+    # For each token of ``unprompted``, how many encoder frames (20 ms) the unprompted alignment
+    # gave it: where in the audio a word sits. A wake word copied from the prompt gets one
+    # frame, a said one 25 or more (docs/speech.md). Empty when not computed.
+    unprompted_frames: tuple[int, ...] = ()
 
 
 def default_model_dir() -> Path:
@@ -252,11 +256,17 @@ class WhisperModel:
         raw = self._tok.decode(ids).strip()
         text = collapse_repeats(self._tok.decode(ids[:cut]).strip() if cut else raw)
         unprompted: tuple[tuple[str, float], ...] = ()
+        frames: tuple[int, ...] = ()
         if text:
             kept = self._tok.encode(" " + text, add_special_tokens=False).ids
             aligned = self._model.align(encoded, self._start[:1], [kept],
                                         num_frames=max(2, len(audio) // HOP))[0]
             unprompted = tuple((self._tok.decode([t]), float(p))
                                for t, p in zip(kept, aligned.text_token_probs, strict=False))
+            per_token: list[set[int]] = [set() for _ in kept]
+            for token_index, time_index in aligned.alignments:
+                if 0 <= token_index < len(kept):
+                    per_token[token_index].add(time_index)
+            frames = tuple(len(f) for f in per_token)
         return WhisperResult(text, raw, float(result.scores[0]), float(result.no_speech_prob),
-                             unprompted, states)
+                             unprompted, states, frames)

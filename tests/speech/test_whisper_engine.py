@@ -275,6 +275,59 @@ def test_command_words_the_audio_does_not_support_leave_the_wake_word_alone(monk
     assert [w.text for w in rec.finish().words] == ["robot", "stop", "moving"]
 
 
+def test_a_wake_word_the_alignment_gives_no_time_is_read_as_not_said(caplog):
+    # A lone "up" (the end of "robot, speed ... up" said with a pause) written "Robot,
+    # stop.": "stop" has support, but the wake word was squeezed into one 20 ms frame.
+    probs = ((" Robot", 0.0), (",", 0.1), (" stop", 0.03), (".", 0.3))
+    copied = WhisperResult("Robot, stop.", "", -0.2, 0.0, probs, None, (1, 11, 8, 1))
+    rec = WhisperRecognizer(_vocab(), model=ScriptedModel(copied))  # type: ignore[arg-type]
+    _speak(rec, 50, 20)
+    with caplog.at_level(logging.INFO):
+        words = [w.text for w in rec.finish().words]
+    assert words == ["stop"]  # no wake word: the gate refuses it unless "robot" armed it
+    assert "copied from the prompt, read without it" in caplog.text
+    said = dataclasses.replace(copied, unprompted_frames=(30, 12, 9, 1))
+    rec = WhisperRecognizer(_vocab(), model=ScriptedModel(said))  # type: ignore[arg-type]
+    _speak(rec, 50, 20)
+    assert [w.text for w in rec.finish().words] == ["robot", "stop"]
+    # a wake word split into tokens counts its letters' frames together
+    split = WhisperResult("Robot, stop.", "", -0.2, 0.0,
+                          ((" Rob", 0.0), ("ot", 0.0), (",", 0.1), (" stop", 0.03)), None,
+                          (3, 3, 11, 8))
+    rec = WhisperRecognizer(_vocab(), model=ScriptedModel(split))  # type: ignore[arg-type]
+    _speak(rec, 50, 20)
+    assert [w.text for w in rec.finish().words] == ["robot", "stop"]
+    # read as if said, then without it: a stop among other words is still the stop
+    among = WhisperResult("Robot, stop, slow down.", "", -0.2, 0.0,
+                          ((" Robot", 0.0), (",", 0.1), (" stop", 0.03), (",", 0.1),
+                           (" slow", 0.2), (" down", 0.2), (".", 0.3)), None,
+                          (1, 5, 8, 2, 10, 9, 1))
+    rec = WhisperRecognizer(_vocab(), model=ScriptedModel(among))  # type: ignore[arg-type]
+    _speak(rec, 50, 20)
+    assert [w.text for w in rec.finish().words] == ["stop"]
+    # later in a text the alignment is squeezed by what came before: not judged there
+    later = WhisperResult("Okay, robot, stop.", "", -0.2, 0.0,
+                          ((" Okay", 0.3), (",", 0.1), (" robot", 0.0), (",", 0.1),
+                           (" stop", 0.03), (".", 0.3)), None, (40, 2, 1, 3, 8, 1))
+    rec = WhisperRecognizer(_vocab(), model=ScriptedModel(later))  # type: ignore[arg-type]
+    _speak(rec, 50, 20)
+    assert [w.text for w in rec.finish().words][-2:] == ["robot", "stop"]
+    # without an alignment (not measured) the text is read as written
+    rec = WhisperRecognizer(_vocab(), model=ScriptedModel(  # type: ignore[arg-type]
+        dataclasses.replace(copied, unprompted_frames=())))
+    _speak(rec, 50, 20)
+    assert [w.text for w in rec.finish().words] == ["robot", "stop"]
+
+
+def test_the_alignment_gives_a_said_wake_word_its_time(real_model, tts):
+    result = real_model.transcribe(tts("robot, stop", "kal16").astype(np.float32) / 32768.0,
+                                   real_model.prompt_tokens(["Robot, stop."]))
+    assert result.text == "Robot, stop."
+    assert len(result.unprompted_frames) == len(result.unprompted)
+    wake = result.unprompted_frames[0]
+    assert 25 <= wake <= len(result.encoded)
+
+
 def test_confidence_is_the_mean_token_probability():
     model = ScriptedModel(WhisperResult("Robot, stand up.", "", -0.5, 0.01))
     rec = WhisperRecognizer(_vocab(), model=model)  # type: ignore[arg-type]
