@@ -301,7 +301,7 @@ class WhisperRecognizer:
         None when the text does not begin with it or the alignment was not measured.
 
         Only at the start: there the alignment's path begins, and a said "robot" takes the
-        lead-in with it (25 frames or more on the tune voices), while a copy gets one. Later
+        lead-in with it (20 frames or more on the tune voices), while a copy gets one. Later
         in a text the path is squeezed by what came before: "Let us know if Robot, please
         keep moving." (a noise step, then a said command) gave its wake word one frame."""
         if not result.unprompted_frames or len(result.unprompted_frames) != len(

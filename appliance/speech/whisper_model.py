@@ -85,7 +85,7 @@ class WhisperResult:
     encoded: np.ndarray | None = dataclasses.field(default=None, compare=False, repr=False)
     # For each token of ``unprompted``, how many encoder frames (20 ms) the unprompted alignment
     # gave it: where in the audio a word sits. A wake word copied from the prompt gets one
-    # frame, a said one 25 or more (docs/speech.md). Empty when not computed.
+    # frame, a said one 20 or more (docs/speech.md). Empty when not computed.
     unprompted_frames: tuple[int, ...] = ()
 
 

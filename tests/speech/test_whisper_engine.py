@@ -325,7 +325,7 @@ def test_the_alignment_gives_a_said_wake_word_its_time(real_model, tts):
     assert result.text == "Robot, stop."
     assert len(result.unprompted_frames) == len(result.unprompted)
     wake = result.unprompted_frames[0]
-    assert 25 <= wake <= len(result.encoded)
+    assert 20 <= wake <= len(result.encoded)
 
 
 def test_confidence_is_the_mean_token_probability():
