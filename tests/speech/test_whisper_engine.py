@@ -522,3 +522,14 @@ def test_a_stop_heard_as_start_moving_is_never_a_walk():
         WhisperResult("Robot, start moving.", "", -0.04, 0.0)))
     _speak(rec, 50, 20)
     assert [w.text for w in rec.finish().words] == ["robot", "stop", "moving"]
+
+
+def test_a_lone_end_of_a_command_is_not_a_stop(whisper_pipeline, espeak, caplog):
+    # "robot, speed ... up" with a long pause: the "up" alone reaches the engine, and
+    # Whisper writes it "Robot, stop." with the wake word copied from its prompt. Real audio.
+    with caplog.at_level(logging.INFO):
+        out = events(whisper_pipeline, espeak("up"))
+    assert [e.intent for e in out if e.intent] == []
+    assert "copied from the prompt, read without it" in caplog.text
+    said = events(whisper_pipeline, espeak("robot, stop"))
+    assert [e.intent for e in said if e.intent] == ["stop"]
