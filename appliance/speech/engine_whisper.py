@@ -287,12 +287,13 @@ class WhisperRecognizer:
                              "(a stop is read among other words)", result.text, stop)
                 words = [*words[:after_wake], stop]
         words = self._exact(words)
-        if final and self._wake_copied(result):
+        wake_frames = self._wake_frames(result) if final else None
+        if wake_frames is not None and wake_frames < MIN_WAKE_FRAMES:
             # Read as if it were said (stop first, exact phrases), then without it: the gate
             # takes the rest only in the window a said "robot" armed.
             log.info("speech: whisper wrote %r, but its wake word has %d ms of the audio "
                      "(< %d ms): copied from the prompt, read without it", result.text,
-                     20 * (self._wake_frames(result) or 0), 20 * MIN_WAKE_FRAMES)
+                     20 * wake_frames, 20 * MIN_WAKE_FRAMES)
             words = [w for w in words if w not in self.wake_words]
         return tuple(Word(w, confidence) for w in words)
 
@@ -307,23 +308,19 @@ class WhisperRecognizer:
         if not result.unprompted_frames or len(result.unprompted_frames) != len(
                 result.unprompted):
             return None
-        # Group the tokens into words (a token with a leading space starts one); count only
-        # the letters' tokens: a comma after a copied "Robot" was given 11 frames.
-        words: list[tuple[str, int]] = []
+        # The first word: its letters' tokens up to a space or punctuation. Only letters
+        # count: a comma after a copied "Robot" was given 11 frames.
+        first, frames = "", 0
         for (token, _), n in zip(result.unprompted, result.unprompted_frames, strict=True):
             letters = token.strip()
-            if not letters.isalpha():
-                if words:
-                    words.append(("", 0))  # punctuation ends the word
+            if not letters.isalpha() or (first and token.startswith(" ")):
+                if first:
+                    break
                 continue
-            if token.startswith(" ") or not words or not words[-1][0]:
-                words.append((letters.lower(), n))
-            else:
-                words[-1] = (words[-1][0] + letters.lower(), words[-1][1] + n)
-        said = [(w, n) for w, n in words if w]
-        if not said or self._wake_spellings.get(said[0][0], said[0][0]) != self.wake_words[0]:
+            first, frames = first + letters.lower(), frames + n
+        if self._wake_spellings.get(first, first) != self.wake_words[0]:
             return None
-        return said[0][1]
+        return frames
 
     def _wake_copied(self, result: WhisperResult) -> bool:
         frames = self._wake_frames(result)
