@@ -69,6 +69,16 @@ MIN_AVG_LOGPROB = -0.9
 # voices (docs/speech.md): stop IER 23.1 % -> 14.1 %, no false activation added; at -1.3
 # a fan 10 dB "walk" became a stop.
 MIN_AVG_LOGPROB_STOP = -1.1
+# The two halves of a command said with a long pause ("robot ... sit down"), each its own
+# utterance: the wake word alone, which arms the gate's window, and a stop word alone, which
+# the gate takes only in that window. Both are short texts (two or three tokens), so their
+# mean log p is lower than a whole command's, and in a fan Whisper wrote the said "Robot."
+# at -0.91 .. -1.14 and the command after it was then refused for want of the wake word. On
+# the tune voices (benchmarks/speech_paused_commands.py, docs/speech.md) 11 of the 21 misses
+# after a pause of 0.7-1.2 s were that. Neither can fire anything by itself: the lone wake
+# word still needs its 100 ms of the audio (MIN_WAKE_FRAMES) and a command after it, heard
+# at that command's own floor, and a lone stop needs a said "robot" before it.
+MIN_AVG_LOGPROB_WAKE_ALONE = -1.2
 # Command words' mean probability without the prompt (see command_support), at the end of an
 # utterance and for the partial hypothesis. The partial's is stricter: an unsupported command
 # there closes the utterance after the short hangover, before the command that follows
@@ -254,7 +264,7 @@ class WhisperRecognizer:
         after_wake = self._last_wake(heard) + len(self.wake_words)
         stop = None if after_wake < len(self.wake_words) else next(
             (w for w in heard[after_wake:] if w in self._stop_words), None)
-        floor_logprob = MIN_AVG_LOGPROB_STOP if stop else MIN_AVG_LOGPROB
+        floor_logprob = self._floor(heard, stop)
         if result.avg_logprob < floor_logprob:
             if final:
                 log.info("speech: whisper wrote %r, mean log p %.2f < %.2f: too unsure, "
@@ -296,6 +306,17 @@ class WhisperRecognizer:
                      20 * wake_frames, 20 * MIN_WAKE_FRAMES)
             words = [w for w in words if w not in self.wake_words]
         return tuple(Word(w, confidence) for w in words)
+
+    def _floor(self, heard: list[str], stop: str | None) -> float:
+        """The mean log p a text needs: lower for a stop after the wake word, and for either
+        half of a command said with a long pause, the wake word alone or a stop word alone
+        (``MIN_AVG_LOGPROB_WAKE_ALONE``)."""
+        said = [w for w in heard if w not in self.vocab.fillers]
+        if said == list(self.wake_words):
+            return MIN_AVG_LOGPROB_WAKE_ALONE
+        if stop is not None or (len(said) == 1 and said[0] in self._stop_words):
+            return MIN_AVG_LOGPROB_STOP
+        return MIN_AVG_LOGPROB
 
     def _wake_frames(self, result: WhisperResult) -> int | None:
         """The encoder frames the unprompted alignment gave a wake word that begins the text;

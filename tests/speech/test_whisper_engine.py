@@ -244,6 +244,50 @@ def test_a_stop_word_after_the_wake_word_is_read_as_stop(text, logprob, words):
     assert [w.text for w in rec.finish().words] == words
 
 
+@pytest.mark.parametrize(("text", "logprob", "words"), [
+    # the first half of "robot ... sit down" said with a long pause: it arms the window
+    ("Robot.", -1.1, ["robot"]),
+    ("Robot, robot.", -1.1, ["robot"]),             # the same word twice is one
+    ("Okay, robot.", -1.1, ["okay", "robot"]),      # a filler does not count
+    ("Robot.", -1.3, []),                           # under its floor too
+    # the second half, a stop said alone: the gate takes it only in that window
+    ("Stop.", -1.0, ["stop"]),
+    ("Please stop.", -1.0, ["please", "stop"]),
+    ("Stop.", -1.2, []),                            # the stop floor, as after the wake word
+    # nothing else is read at the lower floors
+    ("Robot, stand up.", -1.0, []),
+    ("Stand up.", -1.0, []),
+    ("Stop moving.", -1.0, []),                     # a stop phrase, not a stop word alone
+    ("Robot, hello.", -1.0, []),
+])
+def test_each_half_of_a_command_said_with_a_long_pause_has_a_lower_floor(text, logprob,
+                                                                          words):
+    """Short texts score lower: in a fan the said "Robot." came at -0.91 .. -1.14."""
+    rec = WhisperRecognizer(_vocab(), model=ScriptedModel(  # type: ignore[arg-type]
+        WhisperResult(text, "", logprob, 0.01)))
+    _speak(rec, 50, 20)
+    assert [w.text for w in rec.finish().words] == words
+
+
+def test_a_lone_wake_word_at_the_lower_floor_still_needs_its_time_in_the_audio():
+    copied = WhisperResult("Robot.", "", -1.1, 0.01, ((" Robot", 0.0), (".", 0.3)), None,
+                           (2, 1))
+    rec = WhisperRecognizer(_vocab(), model=ScriptedModel(copied))  # type: ignore[arg-type]
+    _speak(rec, 50, 20)
+    assert [w.text for w in rec.finish().words] == []
+    said = dataclasses.replace(copied, unprompted_frames=(30, 1))
+    rec = WhisperRecognizer(_vocab(), model=ScriptedModel(said))  # type: ignore[arg-type]
+    _speak(rec, 50, 20)
+    assert [w.text for w in rec.finish().words] == ["robot"]
+
+
+def test_a_likely_silence_written_as_the_wake_word_gives_nothing():
+    rec = WhisperRecognizer(_vocab(), model=ScriptedModel(  # type: ignore[arg-type]
+        WhisperResult("Robot.", "", -1.1, 0.9)))
+    _speak(rec, 50, 20)
+    assert [w.text for w in rec.finish().words] == []
+
+
 def test_the_stop_words_are_the_stop_intents_one_word_phrases():
     vocab = CommandVocabulary.from_intents(
         {"stop": ["stop moving", "halt", "robot, freeze", "stop right there"],
