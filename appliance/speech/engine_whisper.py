@@ -305,7 +305,23 @@ class WhisperRecognizer:
                      "(< %d ms): copied from the prompt, read without it", result.text,
                      20 * wake_frames, 20 * MIN_WAKE_FRAMES)
             words = [w for w in words if w not in self.wake_words]
+        copy_frames = self._copy_after_lone_wake(result) if final else None
+        if copy_frames is not None and not self._says_command(words):
+            # "Robot. Robot, roll back." for Pico en-US's lone "robot": the said wake word, then
+            # the prompt's pattern again, its wake word squeezed into no audio of its own. The
+            # rest is no command either way; read as the wake word alone, which arms the window
+            # for the command after the pause, instead of refusing the wake word with it.
+            log.info("speech: whisper wrote %r: the wake word alone, then again with %d ms of "
+                     "the audio (< %d ms) and no command: read as the wake word alone",
+                     result.text, 20 * copy_frames, 20 * MIN_WAKE_FRAMES)
+            words = list(self.wake_words)
         return tuple(Word(w, confidence) for w in words)
+
+    def _says_command(self, words: list[str]) -> bool:
+        """A command phrase or a stop word after the last wake word."""
+        after = self._said_after_wake(words)
+        return after is not None and (" ".join(after) in self._phrases
+                                      or bool(set(after) & self._stop_words))
 
     def _floor(self, heard: list[str], stop: str | None) -> float:
         """The mean log p a text needs: lower for a stop after the wake word, and for either
@@ -318,6 +334,29 @@ class WhisperRecognizer:
             return MIN_AVG_LOGPROB_STOP
         return MIN_AVG_LOGPROB
 
+    def _aligned_words(self, result: WhisperResult) -> list[tuple[str, int, int]]:
+        """(word, encoder frames, sentence index) of the unprompted alignment, the wake word's
+        spellings read as it; empty when the alignment was not measured. A word is its
+        letters' tokens up to a space or punctuation: only letters count (a comma after a
+        copied "Robot" was given 11 frames)."""
+        if not result.unprompted_frames or len(result.unprompted_frames) != len(
+                result.unprompted):
+            return []
+        words: list[tuple[str, int, int]] = []
+        sentence, in_word = 0, False
+        for (token, _), n in zip(result.unprompted, result.unprompted_frames, strict=True):
+            letters = token.strip()
+            if not letters.isalpha():
+                in_word = False
+                sentence += letters.endswith((".", "?", "!"))
+            elif in_word and not token.startswith(" "):
+                word, frames, _ = words[-1]
+                words[-1] = (word + letters.lower(), frames + n, sentence)
+            else:
+                words.append((letters.lower(), n, sentence))
+                in_word = True
+        return [(self._wake_spellings.get(w, w), n, k) for w, n, k in words]
+
     def _wake_frames(self, result: WhisperResult) -> int | None:
         """The encoder frames the unprompted alignment gave a wake word that begins the text;
         None when the text does not begin with it or the alignment was not measured.
@@ -326,22 +365,25 @@ class WhisperRecognizer:
         lead-in with it (20 frames or more on the tune voices), while a copy gets one. Later
         in a text the path is squeezed by what came before: "Let us know if Robot, please
         keep moving." (a noise step, then a said command) gave its wake word one frame."""
-        if not result.unprompted_frames or len(result.unprompted_frames) != len(
-                result.unprompted):
+        words = self._aligned_words(result)
+        if not words or words[0][0] != self.wake_words[0]:
             return None
-        # The first word: its letters' tokens up to a space or punctuation. Only letters
-        # count: a comma after a copied "Robot" was given 11 frames.
-        first, frames = "", 0
-        for (token, _), n in zip(result.unprompted, result.unprompted_frames, strict=True):
-            letters = token.strip()
-            if not letters.isalpha() or (first and token.startswith(" ")):
-                if first:
-                    break
-                continue
-            first, frames = first + letters.lower(), frames + n
-        if self._wake_spellings.get(first, first) != self.wake_words[0]:
+        return words[0][1]
+
+    def _copy_after_lone_wake(self, result: WhisperResult) -> int | None:
+        """The frames of a wake word that begins the second sentence, when the first is the
+        wake word alone with its time in the audio and this one has less than
+        ``MIN_WAKE_FRAMES`` ("Robot. Robot, roll back."); None otherwise. Squeezed after a
+        lone wake word that took the audio, unlike one squeezed after other words (see
+        ``_wake_frames``)."""
+        words = self._aligned_words(result)
+        first = [(w, n) for w, n, k in words if k == 0 and w not in self.vocab.fillers]
+        second = [(w, n) for w, n, k in words if k == 1]
+        if [w for w, _ in first] != list(self.wake_words) or not second:
             return None
-        return frames
+        if first[0][1] < MIN_WAKE_FRAMES or second[0][0] != self.wake_words[0]:
+            return None
+        return second[0][1] if second[0][1] < MIN_WAKE_FRAMES else None
 
     def _wake_copied(self, result: WhisperResult) -> bool:
         frames = self._wake_frames(result)

@@ -281,6 +281,46 @@ def test_a_lone_wake_word_at_the_lower_floor_still_needs_its_time_in_the_audio()
     assert [w.text for w in rec.finish().words] == ["robot"]
 
 
+def _continued(second_wake_frames: int, text: str = "Robot. Robot, roll back.",
+               rest: tuple[tuple[str, float], ...] = ((" roll", 0.4), (" back", 0.01))
+               ) -> WhisperResult:
+    tokens = ((" Robot", 0.06), (".", 0.2), (" Robot", 0.1), (",", 0.01), *rest, (".", 0.9))
+    frames = (33, 1, second_wake_frames, 1, *([1] * (len(rest) - 1)), 10, 1)
+    return WhisperResult(text, "", -0.45, 0.01, tokens, None, frames)
+
+
+def test_the_prompts_pattern_after_a_lone_wake_word_leaves_the_wake_word_alone(caplog):
+    # Pico en-US's lone "robot" (benchmarks/speech_paused_commands.py): the said word, then
+    # "Robot, roll back." from no audio of its own. Read as the wake word alone, it arms the
+    # window for the command said after the pause.
+    rec = WhisperRecognizer(_vocab(), model=ScriptedModel(_continued(1)))  # type: ignore[arg-type]
+    _speak(rec, 50, 20)
+    with caplog.at_level(logging.INFO):
+        assert [w.text for w in rec.finish().words] == ["robot"]
+    assert "read as the wake word alone" in caplog.text
+    # a second wake word with its own time was said: the text is read as written
+    rec = WhisperRecognizer(_vocab(), model=ScriptedModel(_continued(20)))  # type: ignore[arg-type]
+    _speak(rec, 50, 20)
+    assert OTHER_TOKEN in [w.text for w in rec.finish().words]
+    # a command after it is never taken away
+    stop = _continued(1, "Robot. Robot, stop.", ((" stop", 0.3),))
+    rec = WhisperRecognizer(_vocab(), model=ScriptedModel(stop))  # type: ignore[arg-type]
+    _speak(rec, 50, 20)
+    assert [w.text for w in rec.finish().words] == ["robot", "stop"]
+    stand = _continued(1, "Robot. Robot, stand up.", ((" stand", 0.3), (" up", 0.3)))
+    rec = WhisperRecognizer(_vocab(), model=ScriptedModel(stand))  # type: ignore[arg-type]
+    _speak(rec, 50, 20)
+    assert [w.text for w in rec.finish().words] == ["robot", "stand", "up"]
+    # other words between the two are not a lone wake word
+    other = WhisperResult("Robot, hello. Robot, roll back.", "", -0.45, 0.01,
+                          ((" Robot", 0.06), (",", 0.1), (" hello", 0.1), (".", 0.2),
+                           (" Robot", 0.1), (",", 0.01), (" roll", 0.4), (" back", 0.01),
+                           (".", 0.9)), None, (20, 1, 13, 1, 1, 1, 1, 10, 1))
+    rec = WhisperRecognizer(_vocab(), model=ScriptedModel(other))  # type: ignore[arg-type]
+    _speak(rec, 50, 20)
+    assert OTHER_TOKEN in [w.text for w in rec.finish().words]
+
+
 def test_a_likely_silence_written_as_the_wake_word_gives_nothing():
     rec = WhisperRecognizer(_vocab(), model=ScriptedModel(  # type: ignore[arg-type]
         WhisperResult("Robot.", "", -1.1, 0.9)))
