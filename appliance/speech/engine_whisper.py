@@ -260,10 +260,12 @@ class WhisperRecognizer:
                          result.text, result.no_speech_prob)
             return ()
         heard = self._reading(result.text)
-        # After the last wake word: the command the gate will see, and a stop word in it.
-        after_wake = self._last_wake(heard) + len(self.wake_words)
-        stop = None if after_wake < len(self.wake_words) else next(
-            (w for w in heard[after_wake:] if w in self._stop_words), None)
+        # After the last wake word, or the whole of a text without one (the gate takes that
+        # only in the window a said "robot" armed): the command the gate will see, and a stop
+        # word in it.
+        at = self._last_wake(heard)
+        after_wake = at + len(self.wake_words) if at >= 0 else 0
+        stop = next((w for w in heard[after_wake:] if w in self._stop_words), None)
         floor_logprob = self._floor(heard, stop)
         if result.avg_logprob < floor_logprob:
             if final:
@@ -293,8 +295,9 @@ class WhisperRecognizer:
             said = " ".join(w for w in words[after_wake:] if w not in self.vocab.fillers)
             if said not in self._phrases:
                 if final:
-                    log.info("speech: whisper wrote %r: %r after the wake word, taken as stop "
-                             "(a stop is read among other words)", result.text, stop)
+                    log.info("speech: whisper wrote %r: %r after the wake word or without one, "
+                             "taken as stop (a stop is read among other words)", result.text,
+                             stop)
                 words = [*words[:after_wake], stop]
         words = self._exact(words)
         wake_frames = self._wake_frames(result) if final else None
@@ -327,12 +330,9 @@ class WhisperRecognizer:
         """The mean log p a text needs: lower for a stop after the wake word, and for either
         half of a command said with a long pause, the wake word alone or a stop word alone
         (``MIN_AVG_LOGPROB_WAKE_ALONE``)."""
-        said = [w for w in heard if w not in self.vocab.fillers]
-        if said == list(self.wake_words):
+        if [w for w in heard if w not in self.vocab.fillers] == list(self.wake_words):
             return MIN_AVG_LOGPROB_WAKE_ALONE
-        if stop is not None or (len(said) == 1 and said[0] in self._stop_words):
-            return MIN_AVG_LOGPROB_STOP
-        return MIN_AVG_LOGPROB
+        return MIN_AVG_LOGPROB_STOP if stop is not None else MIN_AVG_LOGPROB
 
     def _aligned_words(self, result: WhisperResult) -> list[tuple[str, int, int]]:
         """(word, encoder frames, sentence index) of the unprompted alignment, the wake word's
@@ -401,10 +401,10 @@ class WhisperRecognizer:
 
     def _read_stop_spelling(self, words: list[str]) -> list[str]:
         """"robot hold" -> "robot halt": a stop word's spelling (``STOP_SPELLINGS``) that is
-        the whole command after the last wake word, fillers aside."""
-        at = self._last_wake(words) + len(self.wake_words)
-        if at < len(self.wake_words):
-            return words
+        the whole command after the last wake word, or the whole text without one (the
+        window's command), fillers aside."""
+        last = self._last_wake(words)
+        at = last + len(self.wake_words) if last >= 0 else 0
         said = [i for i in range(at, len(words)) if words[i] not in self.vocab.fillers]
         if len(said) != 1 or words[said[0]] not in self._stop_spellings:
             return words
@@ -446,8 +446,12 @@ class WhisperRecognizer:
         """Words after the last wake word that are command words but no command phrase
         ("robot, hello there" written "robot slow there") get the garbage word: Whisper
         writes what it heard, so a text that is no phrase of the intents file is no command,
-        and the NLU's tolerance of paraphrase is for grammar decoders' near-misses."""
+        and the NLU's tolerance of paraphrase is for grammar decoders' near-misses. The same
+        for a text without the wake word, which the gate takes in the window a said "robot"
+        armed: "Let's move down." for the "down" of "robot, slow ... down" was read as walk."""
         after = self._said_after_wake(words)
+        if after is None:
+            after = [w for w in words if w not in self.vocab.fillers]
         if not after or OTHER_TOKEN in after or " ".join(after) in self._phrases:
             return words
         return [*words, OTHER_TOKEN]

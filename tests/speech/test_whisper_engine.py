@@ -257,7 +257,7 @@ def test_a_stop_word_after_the_wake_word_is_read_as_stop(text, logprob, words):
     # nothing else is read at the lower floors
     ("Robot, stand up.", -1.0, []),
     ("Stand up.", -1.0, []),
-    ("Stop moving.", -1.0, []),                     # a stop phrase, not a stop word alone
+    ("Stop moving.", -1.0, ["stop", "moving"]),     # a stop phrase: the stop floor too
     ("Robot, hello.", -1.0, []),
 ])
 def test_each_half_of_a_command_said_with_a_long_pause_has_a_lower_floor(text, logprob,
@@ -265,6 +265,24 @@ def test_each_half_of_a_command_said_with_a_long_pause_has_a_lower_floor(text, l
     """Short texts score lower: in a fan the said "Robot." came at -0.91 .. -1.14."""
     rec = WhisperRecognizer(_vocab(), model=ScriptedModel(  # type: ignore[arg-type]
         WhisperResult(text, "", logprob, 0.01)))
+    _speak(rec, 50, 20)
+    assert [w.text for w in rec.finish().words] == words
+
+
+@pytest.mark.parametrize(("text", "words"), [
+    # the window's command is read as a command after the wake word is
+    ("Stand up.", ["stand", "up"]),
+    ("Please stand up.", ["please", "stand", "up"]),
+    ("Let's move down.", ["let's", "move", "down", OTHER_TOKEN]),  # no phrase: not a walk
+    ("Stop, stand up.", ["stop"]),                                  # a stop among other words
+    ("What time is it?", [OTHER_TOKEN] * 4),
+])
+def test_a_text_without_the_wake_word_must_be_a_command_phrase(text, words):
+    vocab = CommandVocabulary.from_intents(
+        {"stand": ["stand up"], "walk": ["move", "let's walk"], "slow_down": ["slow down"],
+         "stop": ["stop"]}, "robot")
+    rec = WhisperRecognizer(vocab, model=ScriptedModel(  # type: ignore[arg-type]
+        WhisperResult(text, "", -0.3, 0.01)))
     _speak(rec, 50, 20)
     assert [w.text for w in rec.finish().words] == words
 
@@ -575,7 +593,8 @@ def test_only_a_sure_command_at_a_pause_ends_the_utterance_early(text, logprob, 
     ("Robot, hold please.", ["robot", "halt", "please"]),
     ("Robot, hold this speed.", ["robot", "hold", "this", "speed"]),  # a maintain phrase
     ("Robot, hold on.", ["robot", "hold", OTHER_TOKEN]),  # a near miss: no command
-    ("Hold.", ["hold"]),                                # no wake word: nothing to read
+    ("Hold.", ["halt"]),       # the window's command, read as after the wake word
+    ("Hold on.", ["hold", OTHER_TOKEN]),
 ])
 def test_hold_alone_after_the_wake_word_is_read_as_halt(text, words):
     """Only as the whole command, and only because "halt" is a stop word of the file: the
