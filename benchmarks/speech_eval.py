@@ -21,6 +21,8 @@ import sys
 import time
 from pathlib import Path
 
+from service_environment import voice_service_environment
+
 from appliance.speech.evalset import (
     HELDOUT_NOISES,
     HELDOUT_VOICES,
@@ -60,7 +62,8 @@ def ensure_set(out: Path, split: str, small: bool) -> Path:
 
 
 def voice_process_rss_mb(engine: str) -> float | None:
-    """Peak RSS of a fresh process that builds the pipeline and transcribes the demo files.
+    """Peak RSS of a fresh process that builds the pipeline and transcribes the demo files,
+    with the voice service's environment.
 
     VmHWM, not ru_maxrss: the latter survives exec and so carries the forking benchmark's own
     peak into the child's figure."""
@@ -75,7 +78,8 @@ def voice_process_rss_mb(engine: str) -> float | None:
         "    p.reset(); p.run(WavFileSource(f), ListPublisher())\n"
         "print([l.split()[1] for l in open('/proc/self/status') if l.startswith('VmHWM')][0])\n"
     )
-    r = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True)
+    r = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True,
+                       env=voice_service_environment())
     if r.returncode != 0:
         return None
     return int(r.stdout.strip().splitlines()[-1]) / 1024.0

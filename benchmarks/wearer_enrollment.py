@@ -29,6 +29,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from machine_info import describe_machine
+from service_environment import voice_service_environment
 
 from appliance.speech.enrollment import FolderTakes, enrollment_script, run_session
 from appliance.speech.enrollment_headset import WINDOW_S, enrollment_phrases
@@ -117,7 +118,7 @@ def rss_mb(wearer: str, profiles_dir: Path, wav: Path, engine: str) -> float:
         fh.write(cfg)
     code = code.replace("from_config(None", f"from_config({fh.name!r}")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         check=True)
+                         check=True, env=voice_service_environment())
     return float(out.stdout.strip().splitlines()[-1])
 
 

@@ -153,6 +153,14 @@ def test_voice_unit_is_normal_priority_and_restarts() -> None:
     assert _one(u, "Service", "PrivateNetwork") == "yes"
 
 
+def test_voice_unit_keeps_one_malloc_arena() -> None:
+    # CTranslate2's worker thread would get an arena of its own, 12-14 MB more at peak.
+    u = _parse_unit(IMAGE_DIR / "systemd/exovoice-voice.service")
+    env = dict(item.partition("=")[::2] for line in u["Service"]["Environment"]
+               for item in line.split())
+    assert env["MALLOC_ARENA_MAX"] == "1"
+
+
 def test_config_failure_keeps_motion_stopped_and_signals() -> None:
     cfg = _parse_unit(IMAGE_DIR / "systemd/exovoice-config.service")
     assert _one(cfg, "Service", "Type") == "oneshot"
