@@ -74,8 +74,8 @@ MIN_AVG_LOGPROB_STOP = -1.1
 # the gate takes only in that window. Both are short texts (two or three tokens), so their
 # mean log p is lower than a whole command's, and in a fan Whisper wrote the said "Robot."
 # at -0.91 .. -1.14 and the command after it was then refused for want of the wake word. On
-# the tune voices (benchmarks/speech_paused_commands.py, docs/speech.md) 11 of the 21 misses
-# after a pause of 0.7-1.2 s were that. Neither can fire anything by itself: the lone wake
+# the tune voices (benchmarks/speech_paused_commands.py, docs/speech.md) 11 of the 35 misses
+# after a pause after the wake word were that. Neither can fire anything by itself: the lone wake
 # word still needs its 100 ms of the audio (MIN_WAKE_FRAMES) and a command after it, heard
 # at that command's own floor, and a lone stop needs a said "robot" before it.
 MIN_AVG_LOGPROB_WAKE_ALONE = -1.2
