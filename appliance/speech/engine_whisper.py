@@ -327,9 +327,9 @@ class WhisperRecognizer:
                                       or bool(set(after) & self._stop_words))
 
     def _floor(self, heard: list[str], stop: str | None) -> float:
-        """The mean log p a text needs: lower for a stop after the wake word, and for either
-        half of a command said with a long pause, the wake word alone or a stop word alone
-        (``MIN_AVG_LOGPROB_WAKE_ALONE``)."""
+        """The mean log p a text needs: lower for a stop word after the wake word or in a
+        text without one (the window's command: "Stop." said after a long pause), and lower
+        still for the wake word alone (``MIN_AVG_LOGPROB_WAKE_ALONE``)."""
         if [w for w in heard if w not in self.vocab.fillers] == list(self.wake_words):
             return MIN_AVG_LOGPROB_WAKE_ALONE
         return MIN_AVG_LOGPROB_STOP if stop is not None else MIN_AVG_LOGPROB
