@@ -74,10 +74,11 @@ MIN_AVG_LOGPROB_STOP = -1.1
 # the gate takes only in that window. Both are short texts (two or three tokens), so their
 # mean log p is lower than a whole command's, and in a fan Whisper wrote the said "Robot."
 # at -0.91 .. -1.14 and the command after it was then refused for want of the wake word. On
-# the tune voices (benchmarks/speech_paused_commands.py, docs/speech.md) 11 of the 35 misses
-# after a pause after the wake word were that. Neither can fire anything by itself: the lone wake
-# word still needs its 100 ms of the audio (MIN_WAKE_FRAMES) and a command after it, heard
-# at that command's own floor, and a lone stop needs a said "robot" before it.
+# the tune voices (benchmarks/speech_paused_commands.py, docs/speech.md) 11 of the 35
+# misses after a pause after the wake word were that. Neither can fire anything by itself:
+# the lone wake word still needs its 100 ms of the audio (MIN_WAKE_FRAMES) and a command
+# after it, heard at that command's own floor, and a lone stop needs a said "robot" before
+# it.
 MIN_AVG_LOGPROB_WAKE_ALONE = -1.2
 # Command words' mean probability without the prompt (see command_support), at the end of an
 # utterance and for the partial hypothesis. The partial's is stricter: an unsupported command
@@ -263,8 +264,7 @@ class WhisperRecognizer:
         # After the last wake word, or the whole of a text without one (the gate takes that
         # only in the window a said "robot" armed): the command the gate will see, and a stop
         # word in it.
-        at = self._last_wake(heard)
-        after_wake = at + len(self.wake_words) if at >= 0 else 0
+        after_wake = self._command_start(heard)
         stop = next((w for w in heard[after_wake:] if w in self._stop_words), None)
         floor_logprob = self._floor(heard, stop)
         if result.avg_logprob < floor_logprob:
@@ -403,9 +403,8 @@ class WhisperRecognizer:
         """"robot hold" -> "robot halt": a stop word's spelling (``STOP_SPELLINGS``) that is
         the whole command after the last wake word, or the whole text without one (the
         window's command), fillers aside."""
-        last = self._last_wake(words)
-        at = last + len(self.wake_words) if last >= 0 else 0
-        said = [i for i in range(at, len(words)) if words[i] not in self.vocab.fillers]
+        said = [i for i in range(self._command_start(words), len(words))
+                if words[i] not in self.vocab.fillers]
         if len(said) != 1 or words[said[0]] not in self._stop_spellings:
             return words
         return [*words[: said[0]], self._stop_spellings[words[said[0]]], *words[said[0] + 1 :]]
@@ -434,6 +433,13 @@ class WhisperRecognizer:
         return max((i for i in range(len(words) - n + 1)
                     if tuple(words[i : i + n]) == self.wake_words), default=-1)
 
+    def _command_start(self, words: list[str]) -> int:
+        """Where the command the gate will see begins: after the last wake word, or at the
+        start of a text without one (the gate takes that only in the window a said "robot"
+        armed, and it is read the same way)."""
+        at = self._last_wake(words)
+        return at + len(self.wake_words) if at >= 0 else 0
+
     def _said_after_wake(self, words: list[str]) -> list[str] | None:
         """The words after the last wake word but the fillers: what the gate takes as the
         command; None without a wake word."""
@@ -449,9 +455,7 @@ class WhisperRecognizer:
         and the NLU's tolerance of paraphrase is for grammar decoders' near-misses. The same
         for a text without the wake word, which the gate takes in the window a said "robot"
         armed: "Let's move down." for the "down" of "robot, slow ... down" was read as walk."""
-        after = self._said_after_wake(words)
-        if after is None:
-            after = [w for w in words if w not in self.vocab.fillers]
+        after = [w for w in words[self._command_start(words) :] if w not in self.vocab.fillers]
         if not after or OTHER_TOKEN in after or " ".join(after) in self._phrases:
             return words
         return [*words, OTHER_TOKEN]
