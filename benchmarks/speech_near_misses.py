@@ -13,6 +13,11 @@ out-of-grammar rejection of the recogniser itself. Voices of both splits, clean 
 (fan 10 dB, fan 5 dB, babble 10 dB in turn), where a gap between words in noise can end the
 utterance at the command the sentence starts with. A stop is counted apart: a stop word after
 the wake word is read as stop on purpose ("robot, stop the music"), and ends in a hold.
+
+``--no-wake``: the 20 commands of ``COMMANDS_WITHOUT_WAKE``, said without the wake word behind
+one or two other words ("we'll go forward", "Robert, sit down"), clean and once in noise as
+with ``--more``. Every intent fired counts, a stop too: without the wake word nothing may
+fire. Those behind a word that sounds like the wake word are counted apart.
 """
 
 from __future__ import annotations
@@ -43,6 +48,19 @@ from appliance.speech.evalset import (
 from appliance.speech.pipeline import SpeechPipeline
 
 NOISES = (("fan", 10.0), ("fan", 5.0), ("babble", 10.0))
+#: Commands said *without* the wake word behind one or two other words (``--no-wake``). Most
+#: leads are ordinary words ("we'll", "mother", "wait"); six are names or words that sound
+#: like the wake word ("Rob", "Robert", "Roberta", "Robin", "Bobby", "nobody"): a bystander
+#: talking to someone else, or the wearer to a person called Rob.
+COMMANDS_WITHOUT_WAKE = (
+    "nobody move", "we'll go forward", "I'll sit down", "you stand up", "they slow down",
+    "then speed up", "just keep moving", "Robert, sit down", "Robin, stand up",
+    "Rob, walk forward", "mother, sit down", "hello, stand up", "wait, go faster",
+    "I'll slow down", "all rise", "yes, carry on", "we continue", "Bobby, move",
+    "Roberta, stop", "Toby, go forward",
+)
+#: The leads of ``COMMANDS_WITHOUT_WAKE`` that sound like the wake word, counted apart.
+SOUND_ALIKES = ("nobody", "robert", "robin", "rob", "bobby", "roberta")
 
 
 def fired(pipeline: SpeechPipeline, voice: Voice, text: str, tmp: Path,
@@ -90,29 +108,43 @@ def selected_splits(args: argparse.Namespace) -> Iterator[tuple[str, tuple[Voice
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     add_common_arguments(ap, "pocketsphinx")
-    ap.add_argument("--more", action="store_true", help="MORE_NEAR_MISSES, clean and in noise")
+    which = ap.add_mutually_exclusive_group()
+    which.add_argument("--more", action="store_true", help="MORE_NEAR_MISSES, clean and in noise")
+    which.add_argument("--no-wake", action="store_true",
+                       help="COMMANDS_WITHOUT_WAKE, clean and in noise")
     args = ap.parse_args()
+    sentences = MORE_NEAR_MISSES if args.more else COMMANDS_WITHOUT_WAKE if args.no_wake \
+        else NEAR_MISSES
+    in_noise = args.more or args.no_wake
     pipeline = pipeline_on_one_core(args)
     with tempfile.TemporaryDirectory() as name:
         tmp = Path(name)
         for split, voices in selected_splits(args):
             rng = np.random.default_rng(11)
-            n = bad = stops = 0
+            n = bad = stops = alikes = 0
             for voice in voices:
-                for j, text in enumerate(MORE_NEAR_MISSES if args.more else NEAR_MISSES):
+                for j, text in enumerate(sentences):
                     kind, snr = NOISES[j % len(NOISES)]
-                    for noise in ([None, (kind, snr, rng)] if args.more else [None]):
+                    for noise in ([None, (kind, snr, rng)] if in_noise else [None]):
                         intents = fired(pipeline, voice, text, tmp, noise)
                         n += 1
                         where = "clean" if noise is None else f"{kind} {snr:g} dB"
                         if intents and set(intents) == {"stop"} and args.more:
                             stops += 1
+                        elif intents and args.no_wake and text.split(",")[0].split()[0].lower() \
+                                in SOUND_ALIKES:
+                            alikes += 1
+                            print(f"  {split} {voice.label} {where}: {text!r} -> {intents} "
+                                  "(a sound-alike)")
                         elif intents:
                             bad += 1
                             print(f"  {split} {voice.label} {where}: {text!r} -> {intents}")
-            also = f"; {stops} more fired only stop" if args.more else ""
-            print(f"{args.engine} {split}: {bad}/{n} near misses after the wake word fired a "
-                  f"command ({100 * bad / n:.1f} %){also}", flush=True)
+            also = f"; {stops} more fired only stop" if args.more else \
+                f"; {alikes} more behind a sound-alike of the wake word" if args.no_wake else ""
+            what = "commands without the wake word" if args.no_wake else \
+                "near misses after the wake word"
+            print(f"{args.engine} {split}: {bad}/{n} {what} fired a command "
+                  f"({100 * bad / n:.1f} %){also}", flush=True)
     return 0
 
 
