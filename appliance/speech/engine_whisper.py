@@ -42,7 +42,12 @@ from appliance.speech.wearer_templates import (
     MatchRule,
     WearerTemplates,
 )
-from appliance.speech.whisper_model import WhisperModel, WhisperResult, WhisperUnavailable
+from appliance.speech.whisper_model import (
+    WakeRivals,
+    WhisperModel,
+    WhisperResult,
+    WhisperUnavailable,
+)
 
 log = logging.getLogger(__name__)
 OTHER_TOKEN = "<other>"
@@ -95,6 +100,16 @@ MIN_UNPROMPTED_P_PARTIAL = 0.05
 # 78 of 1350 decodings that began with the wake word gave it 0-3 frames, all copies of the
 # prompt's pattern, the rest 6 or more, a said one 20 or more. Nobody says "robot" in 100 ms.
 MIN_WAKE_FRAMES = 5
+# Words that sound like the wake word, weighed against it where a text begins with it (the
+# prompt turns "Robert, sit down" into "Robot, sit down."): a command other than stop is read
+# without the wake word when, without the prompt, one of these beats it as the first word by
+# more than MIN_WAKE_RIVAL_MARGIN (log p). Stop is never doubted: a false one ends in a hold.
+# Chosen on the tune voices (docs/speech.md, benchmarks/speech_near_misses.py --no-wake):
+# at -3 the commands other than stop that fired right lost 14 of 365 (none clean), and 21 of
+# the 25 that a sound-alike name fired were refused; -4 / -2 gave 9 / 34 and 16 / 23.
+WAKE_RIVALS = {"robot": ("Rob", "Robert", "Robin", "Bobby", "Nobody", "Robbie", "Rabbit",
+                         "Robo", "Roger")}
+MIN_WAKE_RIVAL_MARGIN = -3.0
 # A command read at a pause ends the utterance after the short hangover only when Whisper is
 # this sure of it (stop always does); otherwise the long hangover, and the same decoding if
 # nothing more is said. In noise the endpointer takes a gap between words for the end:
@@ -174,6 +189,9 @@ class WhisperRecognizer:
         #: command ("Robot, work forward."): phonetic_match.
         self._by_sound = self._phrase_matcher(vocab, pronunciations)
         self._skip_words = frozenset(self.wake_words) | frozenset(vocab.fillers)
+        names = WAKE_RIVALS.get(vocab.wake_word.lower(), ())
+        self._rivals = WakeRivals(frozenset({last, *self._wake_spellings}), names) \
+            if names and len(self.wake_words) == 1 else None
         self._known = {w for p in vocab.phrases for w in p.split()} | self._skip_words
         self._stop_words = frozenset(vocab.stop_words)
         phrases = vocab.prompt_phrases or vocab.phrases[-7:]
@@ -243,7 +261,7 @@ class WhisperRecognizer:
             result = WhisperResult("", "", 0.0, 1.0)
         else:
             result = self.model.transcribe(audio, self._prefix, self._max_tokens,
-                                           self._skip_words)
+                                           self._skip_words, self._rivals)
         self._cached = ((time.process_time() - t0) * 1000.0, len(self._frames), result)
         return result
 
@@ -307,6 +325,13 @@ class WhisperRecognizer:
             log.info("speech: whisper wrote %r, but its wake word has %d ms of the audio "
                      "(< %d ms): copied from the prompt, read without it", result.text,
                      20 * wake_frames, 20 * MIN_WAKE_FRAMES)
+            words = [w for w in words if w not in self.wake_words]
+        if final and stop is None and self._rival_beats_wake(result) and \
+                self._says_command(words):
+            name, margin = result.wake_rival or ("", 0.0)
+            log.info("speech: whisper wrote %r, but without the prompt %r fits the audio "
+                     "better than the wake word (log p %.1f < %.1f): a name like it, read "
+                     "without it", result.text, name, margin, MIN_WAKE_RIVAL_MARGIN)
             words = [w for w in words if w not in self.wake_words]
         copy_frames = self._copy_after_lone_wake(result) if final else None
         if copy_frames is not None and not self._says_command(words):
@@ -388,6 +413,12 @@ class WhisperRecognizer:
     def _wake_copied(self, result: WhisperResult) -> bool:
         frames = self._wake_frames(result)
         return frames is not None and frames < MIN_WAKE_FRAMES
+
+    @staticmethod
+    def _rival_beats_wake(result: WhisperResult) -> bool:
+        """A sound-alike of the wake word (``WAKE_RIVALS``) fits the text's first word better
+        than the wake word by more than ``MIN_WAKE_RIVAL_MARGIN``."""
+        return result.wake_rival is not None and result.wake_rival[1] < MIN_WAKE_RIVAL_MARGIN
 
     def _reading(self, text: str) -> list[str]:
         """Whisper's text as the words it stands for: the wake word's and the stop words'
@@ -471,7 +502,7 @@ class WhisperRecognizer:
         then other voices' takes (``voice_bank``) when they are loaded, those only when
         Whisper wrote the wake word (without it nothing may fire)."""
         wake = self._last_wake(self._heard_words(result.text)) >= 0 and not \
-            self._wake_copied(result)
+            self._wake_copied(result) and not self._rival_beats_wake(result)
         if self.templates is not None:
             rescued = self._rescue(result, words, self.templates, "the wearer's", WEARER_RULE,
                                    WEARER_SURE_RULE if wake else None)

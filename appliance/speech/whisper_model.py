@@ -87,6 +87,20 @@ class WhisperResult:
     # gave it: where in the audio a word sits. A wake word copied from the prompt gets one
     # frame, a said one 20 or more (docs/speech.md). Empty when not computed.
     unprompted_frames: tuple[int, ...] = ()
+    # When ``text`` begins with a word of ``WakeRivals.wake``: the likeliest of the rivals as
+    # the first word without the prompt, and the log p by which the written word beats it
+    # (negative: the audio fits the rival better). None when not measured.
+    wake_rival: tuple[str, float] | None = None
+
+
+@dataclasses.dataclass(frozen=True)
+class WakeRivals:
+    """Words that sound like the wake word ("Robert", "nobody"), weighed against it where a
+    text begins with it: the prompt makes Whisper write "Robot, sit down." for "Robert, sit
+    down", and the audio alone says which first word it fits (docs/speech.md)."""
+
+    wake: frozenset[str]  # the wake word's spellings as a first word, lower case
+    names: tuple[str, ...]  # each one token of the tokenizer after a space
 
 
 def default_model_dir() -> Path:
@@ -185,6 +199,7 @@ class WhisperModel:
             raise WhisperUnavailable(f"Whisper model in {directory} cannot be loaded: "
                                      f"{exc}") from None
         self._ct2 = ctranslate2
+        self._rival_cache: dict[tuple[str, ...], dict[str, int]] = {}
         #: Which weights run: a wearer's templates are only valid with the ones that made them.
         self.weights_sha256 = weights_sha256(directory)
         self._eot = self._special("<|endoftext|>")
@@ -222,8 +237,40 @@ class WhisperModel:
                     return i + 1
         return 0
 
+    def _rival_ids(self, names: Sequence[str]) -> dict[str, int]:
+        """Token ids of the names that are one token after a space; the others cannot be
+        weighed in one decoder step and are left out (logged once)."""
+        ids: dict[str, int] = {}
+        for name in names:
+            tokens = self._tok.encode(" " + name, add_special_tokens=False).ids
+            if len(tokens) == 1:
+                ids[name] = tokens[0]
+            else:
+                log.warning("speech: whisper: wake word rival %r is %d tokens, not weighed",
+                            name, len(tokens))
+        return ids
+
+    def _wake_rival(self, encoded: object, first: int, rivals: WakeRivals
+                    ) -> tuple[str, float] | None:
+        """One decoder step without the prompt: the rival whose token the audio makes likeliest
+        as the first word, and the logit by which ``first`` beats it (the log p difference:
+        both share the step's normaliser). One step, not an alignment per rival: 13 ms here
+        against about 28 ms for each rival's forced alignment."""
+        if rivals.names not in self._rival_cache:
+            self._rival_cache[rivals.names] = self._rival_ids(rivals.names)
+        ids = self._rival_cache[rivals.names]
+        if not ids:
+            return None
+        step = self._model.generate(encoded, [self._start], max_length=len(self._start) + 1,
+                                    beam_size=1, return_logits_vocab=True,
+                                    suppress_blank=False)[0]
+        logits = np.asarray(step.logits[0], dtype=np.float32).reshape(-1)
+        name = max(ids, key=lambda n: float(logits[ids[n]]))
+        return name, float(logits[first] - logits[ids[name]])
+
     def transcribe(self, audio: np.ndarray, prefix: list[int], max_tokens: int = 0,
-                   skip_words: frozenset[str] = frozenset()) -> WhisperResult:
+                   skip_words: frozenset[str] = frozenset(),
+                   rivals: WakeRivals | None = None) -> WhisperResult:
         """``audio``: float samples at 16 kHz, full scale 1.0; ``max_tokens`` > 0 caps the
         text (each decoding step costs 5-11 ms here, and a runaway repeats to the cap).
 
@@ -232,6 +279,9 @@ class WhisperModel:
         decodes only ``FIRST_PASS_TOKENS``, and the text is its first sentence with a word
         other than ``skip_words`` (the wake word); only when that sentence is not complete
         is the full budget decoded. The score is the mean log probability of the pass used.
+
+        With ``rivals``, a text that begins with their wake word is weighed against them
+        (``WhisperResult.wake_rival``).
         """
         pad = max(int(TRAILING_SILENCE_S * SAMPLE_RATE_HZ),
                   int(MIN_WINDOW_S * SAMPLE_RATE_HZ) - len(audio))
@@ -268,5 +318,9 @@ class WhisperModel:
                 if 0 <= token_index < len(kept):
                     per_token[token_index].add(time_index)
             frames = tuple(len(f) for f in per_token)
+        rival = None
+        if rivals is not None and text and \
+                self._tok.decode(kept[:1]).strip().lower() in rivals.wake:
+            rival = self._wake_rival(encoded, kept[0], rivals)
         return WhisperResult(text, raw, float(result.scores[0]), float(result.no_speech_prob),
-                             unprompted, states, frames)
+                             unprompted, states, frames, rival)

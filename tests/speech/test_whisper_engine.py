@@ -157,6 +157,7 @@ class ScriptedModel:
 
     def __init__(self, result: WhisperResult) -> None:
         self.result = result
+        self.rivals = None
         self.calls = 0
         self.busy_s = 0.0
 
@@ -167,8 +168,9 @@ class ScriptedModel:
     def token_count(self, text):
         return len(text.split())
 
-    def transcribe(self, audio, prefix, max_tokens=0, skip_words=frozenset()):
+    def transcribe(self, audio, prefix, max_tokens=0, skip_words=frozenset(), rivals=None):
         self.calls += 1
+        self.rivals = rivals
         t0 = time.process_time()
         while time.process_time() - t0 < self.busy_s:  # decoding costs CPU
             pass
@@ -419,6 +421,70 @@ def test_a_wake_word_the_alignment_gives_no_time_is_read_as_not_said(caplog):
         dataclasses.replace(copied, unprompted_frames=())))
     _speak(rec, 50, 20)
     assert [w.text for w in rec.finish().words] == ["robot", "stop"]
+
+
+def test_a_command_after_a_name_like_the_wake_word_is_read_without_it(caplog):
+    # "Robert, sit down" written "Robot, sit down." by the prompt: without it the audio's
+    # first word is likelier "Robert" by more than the margin.
+    named = WhisperResult("Robot, stand up.", "", -0.1, 0.0, wake_rival=("Robert", -6.2))
+    model = ScriptedModel(named)
+    rec = WhisperRecognizer(_vocab(), model=model)  # type: ignore[arg-type]
+    _speak(rec, 50, 20)
+    with caplog.at_level(logging.INFO):
+        words = [w.text for w in rec.finish().words]
+    assert model.rivals is not None and "robot" in model.rivals.wake
+    assert "Robert" in model.rivals.names
+    assert words == ["stand", "up"]  # no wake word: the gate refuses it unless "robot" armed it
+    assert "'Robert' fits the audio better than the wake word" in caplog.text
+    # within the margin the wake word stands
+    near = dataclasses.replace(named, wake_rival=("Robert", -1.0))
+    rec = WhisperRecognizer(_vocab(), model=ScriptedModel(near))  # type: ignore[arg-type]
+    _speak(rec, 50, 20)
+    assert [w.text for w in rec.finish().words] == ["robot", "stand", "up"]
+    # stop is never doubted: a false one ends in a hold
+    stop = dataclasses.replace(named, text="Robot, stop.")
+    rec = WhisperRecognizer(_vocab(), model=ScriptedModel(stop))  # type: ignore[arg-type]
+    _speak(rec, 50, 20)
+    assert [w.text for w in rec.finish().words] == ["robot", "stop"]
+
+
+def test_another_wake_word_has_no_rivals():
+    vocab = CommandVocabulary.from_intents({"stand": ["stand up"]}, "computer")
+    model = ScriptedModel(WhisperResult("Computer, stand up.", "", -0.1, 0.0))
+    rec = WhisperRecognizer(vocab, model=model)  # type: ignore[arg-type]
+    _speak(rec, 50, 20)
+    assert [w.text for w in rec.finish().words] == ["computer", "stand", "up"]
+    assert model.rivals is None
+
+
+def test_the_model_weighs_a_name_like_the_wake_word_against_it(real_model, whisper_pipeline,
+                                                               espeak):
+    # Real audio of a tune voice: the said wake word beats its rivals, the said name does not.
+    from appliance.speech.engine_whisper import MIN_WAKE_RIVAL_MARGIN, WAKE_RIVALS
+    from appliance.speech.whisper_model import WakeRivals
+
+    rivals = WakeRivals(frozenset({"robot"}), WAKE_RIVALS["robot"])
+    prefix = real_model.prompt_tokens(whisper_pipeline.recognizer.prompt)  # the engine's
+    said = real_model.transcribe(espeak("robot, walk forward").astype(np.float32) / 32768.0,
+                                 prefix, rivals=rivals)
+    named = real_model.transcribe(espeak("nobody move").astype(np.float32) / 32768.0,
+                                  prefix, rivals=rivals)
+    assert said.text.startswith("Robot") and said.wake_rival is not None
+    assert said.wake_rival[1] > MIN_WAKE_RIVAL_MARGIN
+    assert named.text.startswith("Robot") and named.wake_rival is not None
+    assert named.wake_rival[0] == "Nobody" and named.wake_rival[1] < MIN_WAKE_RIVAL_MARGIN
+    # without rivals, or for a text that does not begin with the wake word: not measured
+    assert real_model.transcribe(espeak("nobody move").astype(np.float32) / 32768.0,
+                                 prefix).wake_rival is None
+
+
+def test_a_name_like_the_wake_word_does_not_start_a_motion(whisper_pipeline, espeak, caplog):
+    with caplog.at_level(logging.INFO):
+        out = events(whisper_pipeline, espeak("Bobby, move"))
+    assert [e.intent for e in out if e.intent] == []
+    assert "fits the audio better than the wake word" in caplog.text
+    said = events(whisper_pipeline, espeak("robot, walk forward"))
+    assert [e.intent for e in said if e.intent] == ["walk"]
 
 
 def test_the_alignment_gives_a_said_wake_word_its_time(real_model, tts):
