@@ -478,15 +478,6 @@ def test_the_model_weighs_a_name_like_the_wake_word_against_it(real_model, whisp
                                  prefix).wake_rival is None
 
 
-def test_a_name_like_the_wake_word_does_not_start_a_motion(whisper_pipeline, espeak, caplog):
-    with caplog.at_level(logging.INFO):
-        out = events(whisper_pipeline, espeak("Bobby, move"))
-    assert [e.intent for e in out if e.intent] == []
-    assert "fits the audio better than the wake word" in caplog.text
-    said = events(whisper_pipeline, espeak("robot, walk forward"))
-    assert [e.intent for e in said if e.intent] == ["walk"]
-
-
 def test_the_alignment_gives_a_said_wake_word_its_time(real_model, tts):
     result = real_model.transcribe(tts("robot, stop", "kal16").astype(np.float32) / 32768.0,
                                    real_model.prompt_tokens(["Robot, stop."]))
@@ -693,12 +684,18 @@ def test_a_stop_heard_as_start_moving_is_never_a_walk():
     assert [w.text for w in rec.finish().words] == ["robot", "stop", "moving"]
 
 
-def test_a_lone_end_of_a_command_is_not_a_stop(whisper_pipeline, espeak, caplog):
+@pytest.mark.parametrize(("heard", "why", "said", "intent"), [
     # "robot, speed ... up" with a long pause: the "up" alone reaches the engine, and
-    # Whisper writes it "Robot, stop." with the wake word copied from its prompt. Real audio.
+    # Whisper writes it "Robot, stop." with the wake word copied from its prompt.
+    ("up", "copied from the prompt, read without it", "robot, stop", "stop"),
+    # A name like the wake word, written "Robot, move.": without the prompt it is "Bobby".
+    ("Bobby, move", "fits the audio better than the wake word", "robot, walk forward", "walk"),
+])
+def test_a_wake_word_whisper_wrote_but_the_audio_lacks_fires_nothing(
+        whisper_pipeline, espeak, caplog, heard, why, said, intent):
+    # Real audio of a tune voice; the same voice's said command still fires.
     with caplog.at_level(logging.INFO):
-        out = events(whisper_pipeline, espeak("up"))
+        out = events(whisper_pipeline, espeak(heard))
     assert [e.intent for e in out if e.intent] == []
-    assert "copied from the prompt, read without it" in caplog.text
-    said = events(whisper_pipeline, espeak("robot, stop"))
-    assert [e.intent for e in said if e.intent] == ["stop"]
+    assert why in caplog.text
+    assert [e.intent for e in events(whisper_pipeline, espeak(said)) if e.intent] == [intent]
