@@ -121,7 +121,7 @@ def main() -> int:
         tmp = Path(name)
         for split, voices in selected_splits(args):
             rng = np.random.default_rng(11)
-            n = bad = stops = alikes = 0
+            n = bad = stops = alikes = alikes_moving = 0
             for voice in voices:
                 for j, text in enumerate(sentences):
                     kind, snr = NOISES[j % len(NOISES)]
@@ -134,13 +134,15 @@ def main() -> int:
                         elif intents and args.no_wake and text.split(",")[0].split()[0].lower() \
                                 in SOUND_ALIKES:
                             alikes += 1
+                            alikes_moving += set(intents) != {"stop"}
                             print(f"  {split} {voice.label} {where}: {text!r} -> {intents} "
                                   "(a sound-alike)")
                         elif intents:
                             bad += 1
                             print(f"  {split} {voice.label} {where}: {text!r} -> {intents}")
             also = f"; {stops} more fired only stop" if args.more else \
-                f"; {alikes} more behind a sound-alike of the wake word" if args.no_wake else ""
+                f"; {alikes} more behind a sound-alike of the wake word ({alikes_moving} of " \
+                "them more than a stop)" if args.no_wake else ""
             what = "commands without the wake word" if args.no_wake else \
                 "near misses after the wake word"
             print(f"{args.engine} {split}: {bad}/{n} {what} fired a command "
