@@ -42,12 +42,7 @@ from appliance.speech.wearer_templates import (
     MatchRule,
     WearerTemplates,
 )
-from appliance.speech.whisper_model import (
-    WakeRivals,
-    WhisperModel,
-    WhisperResult,
-    WhisperUnavailable,
-)
+from appliance.speech.whisper_model import WhisperModel, WhisperResult, WhisperUnavailable
 
 log = logging.getLogger(__name__)
 OTHER_TOKEN = "<other>"
@@ -190,7 +185,7 @@ class WhisperRecognizer:
         self._by_sound = self._phrase_matcher(vocab, pronunciations)
         self._skip_words = frozenset(self.wake_words) | frozenset(vocab.fillers)
         names = WAKE_RIVALS.get(vocab.wake_word.lower(), ())
-        self._rivals = WakeRivals(frozenset({last, *self._wake_spellings}), names) \
+        self._rivals = self.model.wake_rivals(frozenset({last, *self._wake_spellings}), names) \
             if names and len(self.wake_words) == 1 else None
         self._known = {w for p in vocab.phrases for w in p.split()} | self._skip_words
         self._stop_words = frozenset(vocab.stop_words)
@@ -326,9 +321,9 @@ class WhisperRecognizer:
                      "(< %d ms): copied from the prompt, read without it", result.text,
                      20 * wake_frames, 20 * MIN_WAKE_FRAMES)
             words = [w for w in words if w not in self.wake_words]
-        if final and stop is None and self._rival_beats_wake(result) and \
-                self._says_command(words):
-            name, margin = result.wake_rival or ("", 0.0)
+        rival = self._rival_beating_wake(result) if final and stop is None else None
+        if rival is not None and self._says_command(words):
+            name, margin = rival
             log.info("speech: whisper wrote %r, but without the prompt %r fits the audio "
                      "better than the wake word (log p %.1f < %.1f): a name like it, read "
                      "without it", result.text, name, margin, MIN_WAKE_RIVAL_MARGIN)
@@ -415,10 +410,12 @@ class WhisperRecognizer:
         return frames is not None and frames < MIN_WAKE_FRAMES
 
     @staticmethod
-    def _rival_beats_wake(result: WhisperResult) -> bool:
-        """A sound-alike of the wake word (``WAKE_RIVALS``) fits the text's first word better
-        than the wake word by more than ``MIN_WAKE_RIVAL_MARGIN``."""
-        return result.wake_rival is not None and result.wake_rival[1] < MIN_WAKE_RIVAL_MARGIN
+    def _rival_beating_wake(result: WhisperResult) -> tuple[str, float] | None:
+        """The sound-alike of the wake word (``WAKE_RIVALS``) that fits the text's first word
+        better than the wake word by more than ``MIN_WAKE_RIVAL_MARGIN``, with its margin;
+        None when there is none."""
+        rival = result.wake_rival
+        return rival if rival is not None and rival[1] < MIN_WAKE_RIVAL_MARGIN else None
 
     def _reading(self, text: str) -> list[str]:
         """Whisper's text as the words it stands for: the wake word's and the stop words'
@@ -502,7 +499,7 @@ class WhisperRecognizer:
         then other voices' takes (``voice_bank``) when they are loaded, those only when
         Whisper wrote the wake word (without it nothing may fire)."""
         wake = self._last_wake(self._heard_words(result.text)) >= 0 and not \
-            self._wake_copied(result) and not self._rival_beats_wake(result)
+            self._wake_copied(result) and self._rival_beating_wake(result) is None
         if self.templates is not None:
             rescued = self._rescue(result, words, self.templates, "the wearer's", WEARER_RULE,
                                    WEARER_SURE_RULE if wake else None)

@@ -100,7 +100,11 @@ class WakeRivals:
     down", and the audio alone says which first word it fits (docs/speech.md)."""
 
     wake: frozenset[str]  # the wake word's spellings as a first word, lower case
-    names: tuple[str, ...]  # each one token of the tokenizer after a space
+    tokens: tuple[tuple[str, int], ...]  # (name, its one token after a space)
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return tuple(name for name, _ in self.tokens)
 
 
 def default_model_dir() -> Path:
@@ -199,7 +203,6 @@ class WhisperModel:
             raise WhisperUnavailable(f"Whisper model in {directory} cannot be loaded: "
                                      f"{exc}") from None
         self._ct2 = ctranslate2
-        self._rival_cache: dict[tuple[str, ...], dict[str, int]] = {}
         #: Which weights run: a wearer's templates are only valid with the ones that made them.
         self.weights_sha256 = weights_sha256(directory)
         self._eot = self._special("<|endoftext|>")
@@ -237,18 +240,18 @@ class WhisperModel:
                     return i + 1
         return 0
 
-    def _rival_ids(self, names: Sequence[str]) -> dict[str, int]:
-        """Token ids of the names that are one token after a space; the others cannot be
-        weighed in one decoder step and are left out (logged once)."""
-        ids: dict[str, int] = {}
+    def wake_rivals(self, wake: frozenset[str], names: Sequence[str]) -> WakeRivals:
+        """``names`` with their tokens, for ``transcribe``; once, at start. A name of several
+        tokens cannot be weighed in one decoder step and is left out (logged)."""
+        tokens: list[tuple[str, int]] = []
         for name in names:
-            tokens = self._tok.encode(" " + name, add_special_tokens=False).ids
-            if len(tokens) == 1:
-                ids[name] = tokens[0]
+            ids = self._tok.encode(" " + name, add_special_tokens=False).ids
+            if len(ids) == 1:
+                tokens.append((name, ids[0]))
             else:
                 log.warning("speech: whisper: wake word rival %r is %d tokens, not weighed",
-                            name, len(tokens))
-        return ids
+                            name, len(ids))
+        return WakeRivals(wake, tuple(tokens))
 
     def _wake_rival(self, encoded: object, first: int, rivals: WakeRivals
                     ) -> tuple[str, float] | None:
@@ -256,17 +259,14 @@ class WhisperModel:
         as the first word, and the logit by which ``first`` beats it (the log p difference:
         both share the step's normaliser). One step, not an alignment per rival: 13 ms here
         against about 28 ms for each rival's forced alignment."""
-        if rivals.names not in self._rival_cache:
-            self._rival_cache[rivals.names] = self._rival_ids(rivals.names)
-        ids = self._rival_cache[rivals.names]
-        if not ids:
+        if not rivals.tokens:
             return None
         step = self._model.generate(encoded, [self._start], max_length=len(self._start) + 1,
                                     beam_size=1, return_logits_vocab=True,
                                     suppress_blank=False)[0]
         logits = np.asarray(step.logits[0], dtype=np.float32).reshape(-1)
-        name = max(ids, key=lambda n: float(logits[ids[n]]))
-        return name, float(logits[first] - logits[ids[name]])
+        name, token = max(rivals.tokens, key=lambda t: float(logits[t[1]]))
+        return name, float(logits[first] - logits[token])
 
     def transcribe(self, audio: np.ndarray, prefix: list[int], max_tokens: int = 0,
                    skip_words: frozenset[str] = frozenset(),

@@ -26,6 +26,7 @@ from appliance.speech.whisper_model import (
     INT8_MODEL_DIR,
     INT8_MODEL_FILES,
     MODEL_FILES,
+    WakeRivals,
     WhisperResult,
     WhisperUnavailable,
     collapse_repeats,
@@ -167,6 +168,9 @@ class ScriptedModel:
 
     def token_count(self, text):
         return len(text.split())
+
+    def wake_rivals(self, wake, names):
+        return WakeRivals(wake, tuple((name, i) for i, name in enumerate(names)))
 
     def transcribe(self, audio, prefix, max_tokens=0, skip_words=frozenset(), rivals=None):
         self.calls += 1
@@ -461,9 +465,8 @@ def test_the_model_weighs_a_name_like_the_wake_word_against_it(real_model, whisp
                                                                espeak):
     # Real audio of a tune voice: the said wake word beats its rivals, the said name does not.
     from appliance.speech.engine_whisper import MIN_WAKE_RIVAL_MARGIN, WAKE_RIVALS
-    from appliance.speech.whisper_model import WakeRivals
 
-    rivals = WakeRivals(frozenset({"robot"}), WAKE_RIVALS["robot"])
+    rivals = real_model.wake_rivals(frozenset({"robot"}), WAKE_RIVALS["robot"])
     prefix = real_model.prompt_tokens(whisper_pipeline.recognizer.prompt)  # the engine's
     said = real_model.transcribe(espeak("robot, walk forward").astype(np.float32) / 32768.0,
                                  prefix, rivals=rivals)
