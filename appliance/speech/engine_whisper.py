@@ -120,6 +120,22 @@ MIN_AVG_LOGPROB_EARLY = -0.3
 # for all, at -0.3 "robot, slowly does it." (-0.32..-0.34) became slow_down for two voices;
 # at -0.4 none did, -0.5 keeps a margin from them.
 RESCUE_MAX_LOGPROB = -0.5
+# A second hearing of the utterance's loud stretch. The headset's microphone is a few
+# centimetres from the wearer's mouth, so the wearer is the loudest thing in it; what the
+# endpointer kept around the command (the hangover after it, a bystander before it) is
+# quieter, and Whisper, hearing it too, writes what neither said ("Robot, speed up the road."
+# in babble, "You just made a sword." for "robot, walk" before a fan came on). When the
+# utterance's decoding gives no command and Whisper was unsure of it (RESCUE_MAX_LOGPROB),
+# the stretch from LOUD_STRETCH_MARGIN_S before the first frame within LOUD_STRETCH_DB of the
+# loudest to as much after the last is decoded again, if that leaves out at least
+# LOUD_STRETCH_MIN_CUT_S, and read by every rule of the first. Its stop is not taken: the
+# wrong and false commands it gave on the eval sets were all stops, mostly the prompt's
+# "Robot, stop moving." written again for audio whose first decoding had been refused as a
+# copy or as too unsure. Chosen on the tune voices (docs/speech.md): 9 commands gained, none
+# lost, no false activation; 0.1 s and 0.5 s of cut gave the same and one fewer.
+LOUD_STRETCH_DB = 10.0
+LOUD_STRETCH_MARGIN_S = 0.2
+LOUD_STRETCH_MIN_CUT_S = 0.3
 
 
 #: Whisper's spellings of a stop word (value) said alone after the wake word; used only
@@ -601,6 +617,59 @@ class WhisperRecognizer:
             self._partial = words
         return list(self._partial)
 
+    def _read(self, result: WhisperResult) -> tuple[Word, ...]:
+        """The words of a decoding at the end of an utterance: Whisper's text by the rules of
+        ``_words``, then the takes' second opinion and the reading by sound where it gave no
+        command."""
+        words = self._words(result)
+        if not self._has_command(words):
+            words = self._second_opinion(result, words)
+        if not self._has_command(words):
+            words = self._nearest_by_sound(result, words)
+        return words
+
+    def _loud_stretch(self) -> tuple[int, int] | None:
+        """Frames [start, end) of the utterance's loud stretch (``LOUD_STRETCH_DB``), with
+        ``LOUD_STRETCH_MARGIN_S`` either side; None when that would leave out less than
+        ``LOUD_STRETCH_MIN_CUT_S``."""
+        if not self._levels_db:
+            return None
+        levels = np.asarray(self._levels_db)
+        loud = np.flatnonzero(levels >= self._peak_db - LOUD_STRETCH_DB)
+        margin = round(LOUD_STRETCH_MARGIN_S * 100)
+        start = max(0, int(loud[0]) - margin)
+        end = min(len(levels), int(loud[-1]) + 1 + margin)
+        if len(levels) - (end - start) < round(LOUD_STRETCH_MIN_CUT_S * 100):
+            return None
+        return start, end
+
+    def _hear_loud_stretch(self, result: WhisperResult, words: tuple[Word, ...]
+                           ) -> tuple[WhisperResult, tuple[Word, ...]]:
+        """The loud stretch decoded again (``LOUD_STRETCH_DB``) when Whisper was unsure of an
+        utterance that gave no command; its command, but not a stop, instead of the first
+        reading, which stands otherwise."""
+        if result.text and result.avg_logprob > RESCUE_MAX_LOGPROB:
+            return result, words  # sure of what it wrote: what was said
+        stretch = self._loud_stretch()
+        if stretch is None:
+            return result, words
+        start, end = stretch
+        log.info("speech: whisper wrote %r (mean log p %.2f), no command: the loud %.2f s of "
+                 "the %.2f s heard again", result.text, result.avg_logprob,
+                 (end - start) / 100, len(self._frames) / 100)
+        second = self.model.transcribe(np.concatenate(self._frames[start:end]), self._prefix,
+                                       self._max_tokens, self._skip_words, self._rivals)
+        again = self._read(second)
+        after = self._said_after_wake([w.text for w in again])
+        if not self._has_command(again) or set(after or ()) & self._stop_words:
+            log.info("speech: the loud stretch was written %r: %s", second.text,
+                     "a stop, not taken from a second hearing" if self._has_command(again)
+                     else "no command either")
+            return result, words
+        log.info("speech: the loud stretch was written %r (mean log p %.2f): taken",
+                 second.text, second.avg_logprob)
+        return second, again
+
     def finish(self, trailing_pause_s: float = 0.0) -> Transcript:
         self.deferred_ms = 0.0
         if self._cached is not None:
@@ -608,12 +677,10 @@ class WhisperRecognizer:
             lead_ms = (len(self._frames) - fed) * FRAME_DURATION_S * 1000.0
             self.deferred_ms = max(0.0, cpu_ms - lead_ms)
         result = self._decode()
+        words = self._read(result)
+        if not self._has_command(words):
+            result, words = self._hear_loud_stretch(result, words)
         self.last_result = result
-        words = self._words(result)
-        if not self._has_command(words):
-            words = self._second_opinion(result, words)
-        if not self._has_command(words):
-            words = self._nearest_by_sound(result, words)
         if words and OTHER_TOKEN in (w.text for w in words):
             log.info("speech: whisper wrote %r (mean log p %.2f): words that are no command",
                      result.text, result.avg_logprob)

@@ -553,6 +553,91 @@ def test_a_decoding_the_stream_outlasted_is_not_waited_for():
     assert rec.deferred_ms == 0.0
 
 
+class TakesModel(ScriptedModel):
+    """Whisper writing one text per decoding, the last one from then on; keeps the length of
+    the audio each was given."""
+
+    def __init__(self, *results: WhisperResult) -> None:
+        super().__init__(results[0])
+        self.results = results
+        self.audio_s: list[float] = []
+
+    def transcribe(self, audio, prefix, max_tokens=0, skip_words=frozenset(), rivals=None):
+        self.result = self.results[min(self.calls, len(self.results) - 1)]
+        self.audio_s.append(len(audio) / 16000)
+        return super().transcribe(audio, prefix, max_tokens, skip_words, rivals)
+
+
+def _wearer_among_others(rec: WhisperRecognizer) -> None:
+    """0.6 s of a bystander 18 dB under the wearer, 0.8 s of the wearer, 0.3 s of the
+    bystander again."""
+    rec.start()
+    for level, frames in ((1000, 60), (8000, 80), (1000, 30)):
+        for _ in range(frames):
+            rec.feed(np.full(160, level, np.int16))
+
+
+def test_an_unsure_utterance_without_a_command_is_heard_again_without_its_quiet_part(caplog):
+    model = TakesModel(WhisperResult("Let's roll back, speed up.", "", -0.71, 0.0),
+                       WhisperResult("Robot, stand up.", "", -0.45, 0.0))
+    rec = WhisperRecognizer(_vocab(), model=model)  # type: ignore[arg-type]
+    _wearer_among_others(rec)
+    with caplog.at_level(logging.INFO):
+        words = [w.text for w in rec.finish().words]
+    assert words == ["robot", "stand", "up"]
+    # the wearer's 0.8 s and 0.2 s either side, out of 1.7 s
+    assert model.audio_s == [pytest.approx(1.7), pytest.approx(1.2)]
+    assert "the loud 1.20 s of the 1.70 s heard again" in caplog.text
+    assert "'Robot, stand up.' (mean log p -0.45): taken" in caplog.text
+    assert rec.last_result is not None and rec.last_result.text == "Robot, stand up."
+
+
+def test_a_second_hearing_that_finds_no_command_leaves_the_first_reading():
+    model = TakesModel(WhisperResult("Robot, stand by me.", "", -0.7, 0.0),
+                       WhisperResult("Robot, stand by.", "", -0.6, 0.0))
+    rec = WhisperRecognizer(_vocab(), model=model)  # type: ignore[arg-type]
+    _wearer_among_others(rec)
+    words = [w.text for w in rec.finish().words]
+    assert model.calls == 2
+    assert words[:2] == ["robot", "stand"] and OTHER_TOKEN in words
+    assert rec.last_result is not None and rec.last_result.text == "Robot, stand by me."
+
+
+def test_a_stop_from_the_second_hearing_is_not_taken(caplog):
+    # the prompt's "Robot, stop moving." written again for audio whose first decoding was
+    # refused: the wrong and false commands of the second hearing on the eval sets
+    model = TakesModel(WhisperResult("Robot, stop moving.", "", -1.3, 0.0),
+                       WhisperResult("Robot, stop moving.", "", -0.8, 0.0))
+    rec = WhisperRecognizer(_vocab(), model=model)  # type: ignore[arg-type]
+    _wearer_among_others(rec)
+    with caplog.at_level(logging.INFO):
+        assert rec.finish().words == ()
+    assert model.calls == 2
+    assert "a stop, not taken from a second hearing" in caplog.text
+
+
+@pytest.mark.parametrize("first, levels", [
+    # sure of what it wrote: that is what was said ("robot, what time is it")
+    (WhisperResult("Robot, what time is it?", "", -0.1, 0.0), ((1000, 60), (8000, 80))),
+    # a command already: nothing to hear again
+    (WhisperResult("Robot, stand up.", "", -0.8, 0.0), ((1000, 60), (8000, 80))),
+    # loud throughout: nothing to leave out
+    (WhisperResult("Let's roll back.", "", -0.8, 0.0), ((8000, 100),)),
+    # less than 0.3 s to leave out (0.2 s of margin kept before the wearer)
+    (WhisperResult("Let's roll back.", "", -0.8, 0.0), ((1000, 45), (8000, 100))),
+])
+def test_no_second_hearing_where_it_could_not_help(first, levels):
+    model = TakesModel(first, WhisperResult("Robot, get up.", "", -0.2, 0.0))
+    rec = WhisperRecognizer(_vocab(), model=model)  # type: ignore[arg-type]
+    rec.start()
+    for level, frames in levels:
+        for _ in range(frames):
+            rec.feed(np.full(160, level, np.int16))
+    words = [w.text for w in rec.finish().words]
+    assert model.calls == 1
+    assert words[1:3] != ["get", "up"]
+
+
 # The real model inside the real pipeline.
 
 
