@@ -128,11 +128,15 @@ RESCUE_MAX_LOGPROB = -0.5
 # utterance's decoding gives no command and Whisper was unsure of it (RESCUE_MAX_LOGPROB),
 # the stretch from LOUD_STRETCH_MARGIN_S before the first frame within LOUD_STRETCH_DB of the
 # loudest to as much after the last is decoded again, if that leaves out at least
-# LOUD_STRETCH_MIN_CUT_S, and read by every rule of the first. Its stop is not taken: the
-# wrong and false commands it gave on the eval sets were all stops, mostly the prompt's
-# "Robot, stop moving." written again for audio whose first decoding had been refused as a
-# copy or as too unsure. Chosen on the tune voices (docs/speech.md): 9 commands gained, none
-# lost, no false activation; 0.1 s and 0.5 s of cut gave the same and one fewer.
+# LOUD_STRETCH_MIN_CUT_S, and read by every rule of the first. Only where the first decoding
+# wrote the wake word and no check found it copied (its place in the audio, a name like it,
+# the command words' support): a second decoding is a second try at every floor, and
+# without that "Rob, walk forward" passed the names' check the second time and a bystander's
+# "hello, stand up" in babble became "Robot, move the stand up." (benchmarks/
+# speech_near_misses.py --no-wake). Its stop is not taken: the wrong and false commands it
+# gave on the eval sets were all stops, mostly the prompt's "Robot, stop moving." written
+# again for audio whose first decoding had been refused. Chosen on the tune voices
+# (docs/speech.md).
 LOUD_STRETCH_DB = 10.0
 LOUD_STRETCH_MARGIN_S = 0.2
 LOUD_STRETCH_MIN_CUT_S = 0.3
@@ -514,8 +518,7 @@ class WhisperRecognizer:
         """For an utterance without a command: the wearer's takes when a profile is active,
         then other voices' takes (``voice_bank``) when they are loaded, those only when
         Whisper wrote the wake word (without it nothing may fire)."""
-        wake = self._last_wake(self._heard_words(result.text)) >= 0 and not \
-            self._wake_copied(result) and self._rival_beating_wake(result) is None
+        wake = self._wake_written(result)
         if self.templates is not None:
             rescued = self._rescue(result, words, self.templates, "the wearer's", WEARER_RULE,
                                    WEARER_SURE_RULE if wake else None)
@@ -525,6 +528,12 @@ class WhisperRecognizer:
             return self._rescue(result, words, self.voice_bank, "another voice's",
                                 VOICE_BANK_RULE, VOICE_BANK_SURE_RULE)
         return words
+
+    def _wake_written(self, result: WhisperResult) -> bool:
+        """Whisper wrote the wake word, and neither its place in the audio nor a name like it
+        says it was copied from the prompt."""
+        return self._last_wake(self._heard_words(result.text)) >= 0 and not \
+            self._wake_copied(result) and self._rival_beating_wake(result) is None
 
     def _rescue(self, result: WhisperResult, words: tuple[Word, ...], bank: WearerTemplates,
                 whose: str, unsure_rule: MatchRule, sure_rule: MatchRule | None = None
@@ -646,10 +655,13 @@ class WhisperRecognizer:
     def _hear_loud_stretch(self, result: WhisperResult, words: tuple[Word, ...]
                            ) -> tuple[WhisperResult, tuple[Word, ...]]:
         """The loud stretch decoded again (``LOUD_STRETCH_DB``) when Whisper was unsure of an
-        utterance that gave no command; its command, but not a stop, instead of the first
-        reading, which stands otherwise."""
-        if result.text and result.avg_logprob > RESCUE_MAX_LOGPROB:
-            return result, words  # sure of what it wrote: what was said
+        utterance that gave no command but wrote the wake word; its command, but not a stop,
+        instead of the first reading, which stands otherwise."""
+        if result.avg_logprob > RESCUE_MAX_LOGPROB or not self._wake_written(result):
+            return result, words  # sure of what it wrote, or no said wake word in it
+        support = self.command_support(result)
+        if support is not None and support < MIN_UNPROMPTED_P:
+            return result, words  # copied from the prompt: no evidence "robot" was said
         stretch = self._loud_stretch()
         if stretch is None:
             return result, words

@@ -578,7 +578,7 @@ def _wearer_among_others(rec: WhisperRecognizer) -> None:
 
 
 def test_an_unsure_utterance_without_a_command_is_heard_again_without_its_quiet_part(caplog):
-    model = TakesModel(WhisperResult("Let's roll back, speed up.", "", -0.71, 0.0),
+    model = TakesModel(WhisperResult("Robot, stand up, you see.", "", -0.66, 0.0),
                        WhisperResult("Robot, stand up.", "", -0.45, 0.0))
     rec = WhisperRecognizer(_vocab(), model=model)  # type: ignore[arg-type]
     _wearer_among_others(rec)
@@ -616,15 +616,18 @@ def test_a_stop_from_the_second_hearing_is_not_taken(caplog):
     assert "a stop, not taken from a second hearing" in caplog.text
 
 
+UNSURE = WhisperResult("Robot, stand up, you see.", "", -0.7, 0.0)
+
+
 @pytest.mark.parametrize("first, levels", [
     # sure of what it wrote: that is what was said ("robot, what time is it")
     (WhisperResult("Robot, what time is it?", "", -0.1, 0.0), ((1000, 60), (8000, 80))),
     # a command already: nothing to hear again
     (WhisperResult("Robot, stand up.", "", -0.8, 0.0), ((1000, 60), (8000, 80))),
     # loud throughout: nothing to leave out
-    (WhisperResult("Let's roll back.", "", -0.8, 0.0), ((8000, 100),)),
+    (UNSURE, ((8000, 100),)),
     # less than 0.3 s to leave out (0.2 s of margin kept before the wearer)
-    (WhisperResult("Let's roll back.", "", -0.8, 0.0), ((1000, 45), (8000, 100))),
+    (UNSURE, ((1000, 45), (8000, 100))),
 ])
 def test_no_second_hearing_where_it_could_not_help(first, levels):
     model = TakesModel(first, WhisperResult("Robot, get up.", "", -0.2, 0.0))
@@ -633,6 +636,26 @@ def test_no_second_hearing_where_it_could_not_help(first, levels):
     for level, frames in levels:
         for _ in range(frames):
             rec.feed(np.full(160, level, np.int16))
+    words = [w.text for w in rec.finish().words]
+    assert model.calls == 1
+    assert words[1:3] != ["get", "up"]
+
+
+@pytest.mark.parametrize("first", [
+    # no wake word written: a second try must not make one ("hello, stand up" in babble)
+    WhisperResult("Move this, stand up.", "", -0.9, 0.0),
+    # a name like the wake word ("Rob, walk forward"): refused once, refused for good
+    dataclasses.replace(UNSURE, wake_rival=("Rob", -3.5)),
+    # its wake word squeezed into one frame: copied from the prompt
+    dataclasses.replace(UNSURE, unprompted=((" Robot", 0.0), (" stand", 0.4)),
+                        unprompted_frames=(1, 30)),
+    # its command words unsupported without the prompt: copied
+    dataclasses.replace(UNSURE, unprompted=((" Robot", 0.0), (" stand", 0.001), (" up", 0.002))),
+])
+def test_no_second_hearing_without_a_said_wake_word(first):
+    model = TakesModel(first, WhisperResult("Robot, get up.", "", -0.2, 0.0))
+    rec = WhisperRecognizer(_vocab(), model=model)  # type: ignore[arg-type]
+    _wearer_among_others(rec)
     words = [w.text for w in rec.finish().words]
     assert model.calls == 1
     assert words[1:3] != ["get", "up"]
