@@ -124,7 +124,7 @@ RESCUE_MAX_LOGPROB = -0.5
 # centimetres from the wearer's mouth, so the wearer is the loudest thing in it; what the
 # endpointer kept around the command (the hangover after it, a bystander before it) is
 # quieter, and Whisper, hearing it too, writes what neither said ("Robot, speed up the road."
-# in babble, "You just made a sword." for "robot, walk" before a fan came on). When the
+# in babble; "I don't smell the sword, Robot, walk forward," as a fan came on). When the
 # utterance's decoding gives no command and Whisper was unsure of it (RESCUE_MAX_LOGPROB),
 # the stretch from LOUD_STRETCH_MARGIN_S before the first frame within LOUD_STRETCH_DB of the
 # loudest to as much after the last is decoded again, if that leaves out at least
