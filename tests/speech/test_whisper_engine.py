@@ -568,20 +568,21 @@ class TakesModel(ScriptedModel):
         return super().transcribe(audio, prefix, max_tokens, skip_words, rivals)
 
 
-def _wearer_among_others(rec: WhisperRecognizer) -> None:
-    """0.6 s of a bystander 18 dB under the wearer, 0.8 s of the wearer, 0.3 s of the
-    bystander again."""
+def _wearer_among_others(*texts: WhisperResult) -> tuple[TakesModel, WhisperRecognizer]:
+    """An engine whose Whisper writes ``texts`` in turn, fed 0.6 s of a bystander 18 dB under
+    the wearer, 0.8 s of the wearer and 0.3 s of the bystander again."""
+    model = TakesModel(*texts)
+    rec = WhisperRecognizer(_vocab(), model=model)  # type: ignore[arg-type]
     rec.start()
     for level, frames in ((1000, 60), (8000, 80), (1000, 30)):
         for _ in range(frames):
             rec.feed(np.full(160, level, np.int16))
+    return model, rec
 
 
 def test_an_unsure_utterance_without_a_command_is_heard_again_without_its_quiet_part(caplog):
-    model = TakesModel(WhisperResult("Robot, stand up, you see.", "", -0.66, 0.0),
-                       WhisperResult("Robot, stand up.", "", -0.45, 0.0))
-    rec = WhisperRecognizer(_vocab(), model=model)  # type: ignore[arg-type]
-    _wearer_among_others(rec)
+    model, rec = _wearer_among_others(WhisperResult("Robot, stand up, you see.", "", -0.66, 0.0),
+                                      WhisperResult("Robot, stand up.", "", -0.45, 0.0))
     with caplog.at_level(logging.INFO):
         words = [w.text for w in rec.finish().words]
     assert words == ["robot", "stand", "up"]
@@ -593,10 +594,8 @@ def test_an_unsure_utterance_without_a_command_is_heard_again_without_its_quiet_
 
 
 def test_a_second_hearing_that_finds_no_command_leaves_the_first_reading():
-    model = TakesModel(WhisperResult("Robot, stand by me.", "", -0.7, 0.0),
-                       WhisperResult("Robot, stand by.", "", -0.6, 0.0))
-    rec = WhisperRecognizer(_vocab(), model=model)  # type: ignore[arg-type]
-    _wearer_among_others(rec)
+    model, rec = _wearer_among_others(WhisperResult("Robot, stand by me.", "", -0.7, 0.0),
+                                      WhisperResult("Robot, stand by.", "", -0.6, 0.0))
     words = [w.text for w in rec.finish().words]
     assert model.calls == 2
     assert words[:2] == ["robot", "stand"] and OTHER_TOKEN in words
@@ -606,10 +605,8 @@ def test_a_second_hearing_that_finds_no_command_leaves_the_first_reading():
 def test_a_stop_from_the_second_hearing_is_not_taken(caplog):
     # the prompt's "Robot, stop moving." written again for audio whose first decoding was
     # refused: the wrong and false commands of the second hearing on the eval sets
-    model = TakesModel(WhisperResult("Robot, stop moving.", "", -1.3, 0.0),
-                       WhisperResult("Robot, stop moving.", "", -0.8, 0.0))
-    rec = WhisperRecognizer(_vocab(), model=model)  # type: ignore[arg-type]
-    _wearer_among_others(rec)
+    model, rec = _wearer_among_others(WhisperResult("Robot, stop moving.", "", -1.3, 0.0),
+                                      WhisperResult("Robot, stop moving.", "", -0.8, 0.0))
     with caplog.at_level(logging.INFO):
         assert rec.finish().words == ()
     assert model.calls == 2
@@ -653,9 +650,7 @@ def test_no_second_hearing_where_it_could_not_help(first, levels):
     dataclasses.replace(UNSURE, unprompted=((" Robot", 0.0), (" stand", 0.001), (" up", 0.002))),
 ])
 def test_no_second_hearing_without_a_said_wake_word(first):
-    model = TakesModel(first, WhisperResult("Robot, get up.", "", -0.2, 0.0))
-    rec = WhisperRecognizer(_vocab(), model=model)  # type: ignore[arg-type]
-    _wearer_among_others(rec)
+    model, rec = _wearer_among_others(first, WhisperResult("Robot, get up.", "", -0.2, 0.0))
     words = [w.text for w in rec.finish().words]
     assert model.calls == 1
     assert words[1:3] != ["get", "up"]
