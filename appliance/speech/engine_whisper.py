@@ -272,13 +272,17 @@ class WhisperRecognizer:
             return self._cached[2]
         t0 = time.process_time()
         audio = np.concatenate(self._frames) if self._frames else np.zeros(0, np.float32)
-        if audio.size < 4 * FRAME_SAMPLES:
-            result = WhisperResult("", "", 0.0, 1.0)
-        else:
-            result = self.model.transcribe(audio, self._prefix, self._max_tokens,
-                                           self._skip_words, self._rivals)
+        result = self._transcribe(audio)
         self._cached = ((time.process_time() - t0) * 1000.0, len(self._frames), result)
         return result
+
+    def _transcribe(self, audio: np.ndarray) -> WhisperResult:
+        """One decoding of ``audio`` with the prompt, the text cap and the wake word's rivals;
+        nothing for less than 40 ms of it."""
+        if audio.size < 4 * FRAME_SAMPLES:
+            return WhisperResult("", "", 0.0, 1.0)
+        return self.model.transcribe(audio, self._prefix, self._max_tokens, self._skip_words,
+                                     self._rivals)
 
     def _words(self, result: WhisperResult, final: bool = True) -> tuple[Word, ...]:
         """The transcript a decoding stands for; refusals are logged at the end (``final``),
@@ -669,8 +673,7 @@ class WhisperRecognizer:
         log.info("speech: whisper wrote %r (mean log p %.2f), no command: the loud %.2f s of "
                  "the %.2f s heard again", result.text, result.avg_logprob,
                  (end - start) / 100, len(self._frames) / 100)
-        second = self.model.transcribe(np.concatenate(self._frames[start:end]), self._prefix,
-                                       self._max_tokens, self._skip_words, self._rivals)
+        second = self._transcribe(np.concatenate(self._frames[start:end]))
         again = self._read(second)
         after = self._said_after_wake([w.text for w in again])
         if not self._has_command(again) or set(after or ()) & self._stop_words:
