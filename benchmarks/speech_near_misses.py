@@ -87,15 +87,21 @@ def add_common_arguments(ap: argparse.ArgumentParser, engine: str) -> None:
     ap.add_argument("--engine", default=engine)
     ap.add_argument("--config", type=Path, default=None, help="config file (default: shipped)")
     ap.add_argument("--split", choices=("tune", "heldout", "both"), default="both")
+    ap.add_argument("--cpu", type=int, default=None,
+                    help="the CPU to pin to (default: the first this process may use); two "
+                         "runs at once each on their own")
 
 
 def pipeline_on_one_core(args: argparse.Namespace) -> SpeechPipeline:
     """The pipeline of ``--engine`` / ``--config``, this process pinned to one CPU (the
     targets are for one core), the machine printed."""
     cpus = sorted(os.sched_getaffinity(0))
-    os.sched_setaffinity(0, {cpus[0]})
+    cpu = cpus[0] if args.cpu is None else args.cpu
+    if cpu not in cpus:
+        raise SystemExit(f"--cpu {cpu}: not one of the CPUs this process may use {cpus}")
+    os.sched_setaffinity(0, {cpu})
     print(f"machine: {platform.machine()} {platform.processor() or ''} {os.cpu_count()} cpus, "
-          f"cpu {cpus[0]} used; python {platform.python_version()}")
+          f"cpu {cpu} used; python {platform.python_version()}")
     return SpeechPipeline.from_config(args.config, engine=args.engine)
 
 
