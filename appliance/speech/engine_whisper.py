@@ -34,10 +34,8 @@ from appliance.speech.capture import FRAME_DURATION_S
 from appliance.speech.grammar import CommandVocabulary, normalize_words
 from appliance.speech.phonetic_match import PhraseMatcher, Pronunciations, default_dictionary
 from appliance.speech.recognizer import EngineUnavailable, Transcript, Word
-from appliance.speech.speech_embedding import FrontEndModels, FrontEndUnavailable, shared_models
 from appliance.speech.voice_bank import RULE as VOICE_BANK_RULE
 from appliance.speech.voice_bank import SURE_RULE as VOICE_BANK_SURE_RULE
-from appliance.speech.wake_name_check import WakeNameCheck, window_features
 from appliance.speech.wearer_templates import (
     WEARER_RULE,
     WEARER_SURE_RULE,
@@ -174,22 +172,11 @@ class WhisperRecognizer:
                  *, model: WhisperModel | None = None,
                  templates: WearerTemplates | None = None,
                  voice_bank: WearerTemplates | None = None,
-                 pronunciations: Pronunciations | None = None,
-                 name_check: WakeNameCheck | None = None) -> None:
+                 pronunciations: Pronunciations | None = None) -> None:
         try:
             self.model = model if model is not None else WhisperModel(model_dir)
         except WhisperUnavailable as exc:
             raise EngineUnavailable(str(exc)) from None
-        #: The wake word told from names like it by sound (``wake_name_check``), with the
-        #: speech embedding it listens through; None: the text's own checks alone.
-        self.name_check = name_check
-        self._front_end: FrontEndModels | None = None
-        if name_check is not None:
-            try:
-                self._front_end = shared_models()
-            except FrontEndUnavailable as exc:
-                raise EngineUnavailable(f"the wake word name check needs the speech "
-                                        f"embedding: {exc}") from None
         if templates is not None and templates.weights_sha256 != self.model.weights_sha256:
             raise EngineUnavailable("the wearer's templates were made with other Whisper "
                                     "weights than the ones loaded")
@@ -698,32 +685,6 @@ class WhisperRecognizer:
                  second.text, second.avg_logprob)
         return second, again
 
-    def _weigh_wake_by_sound(self, result: WhisperResult, words: tuple[Word, ...]
-                             ) -> tuple[Word, ...]:
-        """A command other than stop from a text that begins with the wake word, read without
-        it when the start of the audio sounds like a name or another word (``name_check``).
-        Only there: a wake word later in the text ("Okay, robot, ...", a noise step before
-        it) is not where the check listens. Stop is never doubted: a false one ends in a
-        hold."""
-        if self.name_check is None or self._front_end is None or not self._frames:
-            return words
-        after = self._said_after_wake([w.text for w in words])
-        if not self._has_command(words) or set(after or ()) & self._stop_words:
-            return words
-        heard = self._heard_words(result.text)
-        if not heard or heard[: len(self.wake_words)] != list(self.wake_words):
-            return words
-        audio = np.clip(np.concatenate(self._frames) * 32768.0, -32768, 32767).astype(np.int16)
-        p_wake = float(self.name_check.probability(window_features(self._front_end, audio)))
-        if p_wake >= self.name_check.threshold:
-            log.debug("speech: the start of %r sounds like the wake word (p=%.2f)", result.text,
-                      p_wake)
-            return words
-        log.info("speech: whisper wrote %r, but its start sounds like a name or another word, "
-                 "not the wake word (p=%.2f < %.2f): read without it", result.text, p_wake,
-                 self.name_check.threshold)
-        return tuple(w for w in words if w.text not in self.wake_words)
-
     def finish(self, trailing_pause_s: float = 0.0) -> Transcript:
         self.deferred_ms = 0.0
         if self._cached is not None:
@@ -734,7 +695,6 @@ class WhisperRecognizer:
         words = self._read(result)
         if not self._has_command(words):
             result, words = self._hear_loud_stretch(result, words)
-        words = self._weigh_wake_by_sound(result, words)
         self.last_result = result
         if words and OTHER_TOKEN in (w.text for w in words):
             log.info("speech: whisper wrote %r (mean log p %.2f): words that are no command",
