@@ -22,11 +22,13 @@ speech-noise-change: $(STAMP)
 # The embedding engine's command model (docs/speech.md "The embedding engine"):
 #   make speech-tts-deps   the synthesizers the training voices need (Debian contrib/non-free)
 #   make train-speech      regenerate the synthetic training set and the model, from scratch
+#   make wake-name-check   the whisper engine's wake word name check (wake_name_check.py;
+#                          about 11 min here, from scratch, fixed seed)
 #   make speech-anchor-bank  the training voices' clips that wearer adaptation fits against
 #   make wearer-bench      enroll each held-out voice from separate takes, score before/after
 #   make voice-bank        the whisper engine's bank of training voices' takes (voice_bank.py;
 #                          about 3 min here; prints the sha256 to pin in voice_bank.py)
-.PHONY: speech-tts-deps train-speech speech-anchor-bank wearer-bench voice-bank
+.PHONY: speech-tts-deps train-speech wake-name-check speech-anchor-bank wearer-bench voice-bank
 
 speech-tts-deps:
 	sed -i 's/^Components: main$$/Components: main contrib non-free/' \
@@ -41,6 +43,9 @@ speech-tts-deps:
 train-speech: $(STAMP)
 	$(PY) -m appliance.speech.training --out out/train_speech
 	$(PY) -m appliance.speech.training.anchor_bank
+
+wake-name-check: $(STAMP)
+	$(PY) -m appliance.speech.training.wake_names --out out/train_speech
 
 speech-anchor-bank: $(STAMP)
 	$(PY) -m appliance.speech.training.anchor_bank

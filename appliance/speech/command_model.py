@@ -101,14 +101,14 @@ class CommandModel:
         """P(the utterance starts with the wake word), from the verifier alone."""
         x = ((np.atleast_2d(features).astype(np.float32)[:, WAKE_FEATURES] - self.wake_mean)
              / self.wake_scale)
-        x = _forward(x, self.wake_layers)
+        x = forward(x, self.wake_layers)
         p = 1.0 / (1.0 + np.exp(-np.clip(x[:, -1], -50.0, 50.0)))
         return float(p[0]) if np.ndim(features) == 1 else p
 
     def probabilities(self, features: np.ndarray) -> np.ndarray:
         """Class probabilities of pooled features (one vector or a batch)."""
         x = (np.atleast_2d(features).astype(np.float32) - self.mean) / self.scale
-        x = _forward(x, self.layers)
+        x = forward(x, self.layers)
         x = x - x.max(axis=1, keepdims=True)
         p = np.exp(x)
         p /= p.sum(axis=1, keepdims=True)
@@ -230,7 +230,8 @@ def load_command_model(directory: Path | None = None) -> CommandModel:
                         wake_mean, wake_scale, wake_layers, wake_threshold)
 
 
-def _forward(x: np.ndarray, layers: tuple[tuple[np.ndarray, np.ndarray], ...]) -> np.ndarray:
+def forward(x: np.ndarray, layers: tuple[tuple[np.ndarray, np.ndarray], ...]) -> np.ndarray:
+    """A small network of (W, b) layers, ReLU between: the heads share it (numpy only)."""
     for i, (w, b) in enumerate(layers):
         x = x @ w + b
         if i < len(layers) - 1:

@@ -61,6 +61,10 @@ class SpeechConfig:
     #: a wearer's own takes when a profile is active.
     #: False: Whisper (and a wearer's takes) alone.
     whisper_voice_bank: bool = True
+    #: The wake word told from names like it by Whisper's encoder states around its end
+    #: (wake_name_check.py) before a command other than stop is taken from a text that
+    #: begins with it. False: the text's own checks alone.
+    whisper_name_check: bool = True
     input_device: str = ""  # substring of the PortAudio device name; "" = default input
     #: The active wearer's profile (``exovoice enroll``); "" = the generic model.
     wearer: str = ""
@@ -189,6 +193,7 @@ def parse_speech_config(table: Any, source: str | None = None) -> SpeechConfig:
         command_model_dir=_path(s, "command_model_dir", None, base),
         whisper_model_dir=_path(s, "whisper_model_dir", None, base),
         whisper_voice_bank=s.boolean("whisper_voice_bank", d.whisper_voice_bank),
+        whisper_name_check=s.boolean("whisper_name_check", d.whisper_name_check),
         input_device=s.string("input_device", d.input_device),
         wearer=_wearer(s),
         profiles_dir=_path(s, "profiles_dir", d.profiles_dir, base) or d.profiles_dir,

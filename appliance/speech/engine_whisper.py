@@ -36,6 +36,7 @@ from appliance.speech.phonetic_match import PhraseMatcher, Pronunciations, defau
 from appliance.speech.recognizer import EngineUnavailable, Transcript, Word
 from appliance.speech.voice_bank import RULE as VOICE_BANK_RULE
 from appliance.speech.voice_bank import SURE_RULE as VOICE_BANK_SURE_RULE
+from appliance.speech.wake_name_check import WakeNameCheck, junction_features
 from appliance.speech.wearer_templates import (
     WEARER_RULE,
     WEARER_SURE_RULE,
@@ -172,11 +173,19 @@ class WhisperRecognizer:
                  *, model: WhisperModel | None = None,
                  templates: WearerTemplates | None = None,
                  voice_bank: WearerTemplates | None = None,
-                 pronunciations: Pronunciations | None = None) -> None:
+                 pronunciations: Pronunciations | None = None,
+                 name_check: WakeNameCheck | None = None) -> None:
         try:
             self.model = model if model is not None else WhisperModel(model_dir)
         except WhisperUnavailable as exc:
             raise EngineUnavailable(str(exc)) from None
+        #: The wake word told from names like it by the encoder states around its end
+        #: (``wake_name_check``); None: the text's own checks alone.
+        if name_check is not None and name_check.whisper_weights_sha256 != \
+                self.model.weights_sha256:
+            raise EngineUnavailable("the wake word name check was trained on the states of "
+                                    "other Whisper weights than the ones loaded")
+        self.name_check = name_check
         if templates is not None and templates.weights_sha256 != self.model.weights_sha256:
             raise EngineUnavailable("the wearer's templates were made with other Whisper "
                                     "weights than the ones loaded")
@@ -685,6 +694,32 @@ class WhisperRecognizer:
                  second.text, second.avg_logprob)
         return second, again
 
+    def _weigh_wake_by_sound(self, result: WhisperResult, words: tuple[Word, ...]
+                             ) -> tuple[Word, ...]:
+        """A command other than stop from a text that begins with the wake word, read without
+        it when the encoder states around the wake word's end sound like a name or another
+        word before the command (``name_check``, chosen on the tune voices: docs/speech.md).
+        Only there: the alignment places a wake word reliably only at the start. Stop is
+        never doubted: a false one ends in a hold."""
+        if self.name_check is None or result.encoded is None:
+            return words
+        after = self._said_after_wake([w.text for w in words])
+        if not self._has_command(words) or set(after or ()) & self._stop_words:
+            return words
+        aligned = self._aligned_words(result)
+        if not aligned or aligned[0][0] != self.wake_words[0] or len(self.wake_words) != 1:
+            return words  # not measured, or the text does not begin with the wake word
+        features = junction_features(result.encoded, aligned[0][1])
+        p_wake = float(self.name_check.probability(features))
+        if p_wake >= self.name_check.threshold:
+            log.debug("speech: whisper wrote %r; the wake word sounds said (p=%.2f)",
+                      result.text, p_wake)
+            return words
+        log.info("speech: whisper wrote %r, but where its wake word ends the audio sounds like "
+                 "a name or another word before the command (p=%.2f < %.2f): read without it",
+                 result.text, p_wake, self.name_check.threshold)
+        return tuple(w for w in words if w.text not in self.wake_words)
+
     def finish(self, trailing_pause_s: float = 0.0) -> Transcript:
         self.deferred_ms = 0.0
         if self._cached is not None:
@@ -695,6 +730,7 @@ class WhisperRecognizer:
         words = self._read(result)
         if not self._has_command(words):
             result, words = self._hear_loud_stretch(result, words)
+        words = self._weigh_wake_by_sound(result, words)
         self.last_result = result
         if words and OTHER_TOKEN in (w.text for w in words):
             log.info("speech: whisper wrote %r (mean log p %.2f): words that are no command",

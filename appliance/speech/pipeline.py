@@ -47,6 +47,7 @@ from appliance.speech.vad import NoiseFloorGate, frame_level_db
 from appliance.speech.wake_word import WakeWordGate
 
 if TYPE_CHECKING:
+    from appliance.speech.wake_name_check import WakeNameCheck
     from appliance.speech.wearer_templates import WearerTemplates
 
 log = logging.getLogger(__name__)
@@ -177,6 +178,21 @@ def _load_voice_bank(cfg: SpeechConfig, intents: Iterable[str]) -> WearerTemplat
     return bank
 
 
+def _load_name_check(cfg: SpeechConfig) -> WakeNameCheck | None:
+    """The whisper engine's wake word name check. Damaged or missing files are an
+    ``EngineUnavailable``, as for damaged weights: the check guards every motion command, so
+    the voice process does not start without the one it was configured with."""
+    if cfg.engine != "whisper" or not cfg.whisper_name_check:
+        return None
+    from appliance.speech.wake_name_check import WakeNameCheckError, load_wake_name_check
+    from appliance.speech.whisper_model import WhisperUnavailable, weights_sha256
+
+    try:
+        return load_wake_name_check(weights_sha256(cfg.whisper_model_dir))
+    except (WakeNameCheckError, WhisperUnavailable) as exc:
+        raise EngineUnavailable(f"{exc}; or set [speech] whisper_name_check = false") from None
+
+
 class SpeechPipeline:
     def __init__(
         self, config: SpeechConfig, recognizer: Recognizer, vocab: CommandVocabulary,
@@ -246,7 +262,7 @@ class SpeechPipeline:
             cfg.engine, vocab, models_dir=cfg.models_dir, vosk_model=cfg.vosk_model,
             pocketsphinx=cfg.pocketsphinx, command_model_dir=cfg.command_model_dir,
             whisper_model_dir=cfg.whisper_model_dir, whisper_templates=templates,
-            whisper_voice_bank=bank,
+            whisper_voice_bank=bank, whisper_name_check=_load_name_check(cfg),
         )
         vocab = getattr(recognizer, "vocab", vocab)
         return cls(cfg, recognizer, vocab, parser)

@@ -16,6 +16,7 @@ import numpy as np
 from appliance.speech.grammar import CommandVocabulary
 
 if TYPE_CHECKING:
+    from appliance.speech.wake_name_check import WakeNameCheck
     from appliance.speech.wearer_templates import WearerTemplates
 
 ENGINES: tuple[str, ...] = ("embedding", "pocketsphinx", "vosk", "fusion", "whisper")
@@ -75,9 +76,11 @@ def create_recognizer(
     command_model_dir: Path | None = None, whisper_model_dir: Path | None = None,
     whisper_templates: WearerTemplates | None = None,
     whisper_voice_bank: WearerTemplates | None = None,
+    whisper_name_check: WakeNameCheck | None = None,
 ) -> Recognizer:
     """``whisper_templates``: a wearer's ``WearerTemplates`` for the whisper engine;
-    ``whisper_voice_bank``: other voices' (``voice_bank``), asked after a wearer's."""
+    ``whisper_voice_bank``: other voices' (``voice_bank``), asked after a wearer's;
+    ``whisper_name_check``: the wake word told from names like it (``wake_name_check``)."""
     if engine == "pocketsphinx":
         from appliance.speech.engine_pocketsphinx import PocketsphinxRecognizer
 
@@ -94,7 +97,7 @@ def create_recognizer(
         from appliance.speech.engine_whisper import WhisperRecognizer
 
         return WhisperRecognizer(vocab, whisper_model_dir, templates=whisper_templates,
-                                 voice_bank=whisper_voice_bank)
+                                 voice_bank=whisper_voice_bank, name_check=whisper_name_check)
     if engine == "vosk":
         from appliance.speech.engine_vosk import VoskRecognizer, resolve_vosk_model
 

@@ -268,6 +268,40 @@ class WhisperModel:
         name, token = max(rivals.tokens, key=lambda t: float(logits[t[1]]))
         return name, float(logits[first] - logits[token])
 
+    def _encode(self, audio: np.ndarray) -> tuple[object, np.ndarray]:
+        """The encoder's output for ``audio`` padded as Whisper was trained, and its states for
+        the audio itself (one per ``ENCODER_HOP`` samples)."""
+        pad = max(int(TRAILING_SILENCE_S * SAMPLE_RATE_HZ),
+                  int(MIN_WINDOW_S * SAMPLE_RATE_HZ) - len(audio))
+        x = np.concatenate([np.asarray(audio, dtype=np.float32), np.zeros(pad, np.float32)])
+        encoded = self._model.encode(self._ct2.StorageView.from_array(log_mel(x)[None]),
+                                     to_cpu=True)
+        return encoded, np.array(encoded, dtype=np.float32)[0, : -(-len(audio) // ENCODER_HOP)]
+
+    def _align(self, encoded: object, n_samples: int, text: str
+               ) -> tuple[list[int], tuple[tuple[str, float], ...], tuple[int, ...]]:
+        """``text``'s tokens aligned to the audio without the prompt: the tokens, each with
+        its probability, and the encoder frames each was given."""
+        kept = self._tok.encode(" " + text, add_special_tokens=False).ids
+        aligned = self._model.align(encoded, self._start[:1], [kept],
+                                    num_frames=max(2, n_samples // HOP))[0]
+        unprompted = tuple((self._tok.decode([t]), float(p))
+                           for t, p in zip(kept, aligned.text_token_probs, strict=False))
+        per_token: list[set[int]] = [set() for _ in kept]
+        for token_index, time_index in aligned.alignments:
+            if 0 <= token_index < len(kept):
+                per_token[token_index].add(time_index)
+        return kept, unprompted, tuple(len(f) for f in per_token)
+
+    def aligned_states(self, audio: np.ndarray, text: str
+                       ) -> tuple[np.ndarray, tuple[tuple[str, float], ...], tuple[int, ...]]:
+        """The encoder states of ``audio`` and ``text`` aligned to them without the prompt, as
+        ``transcribe`` gives them for the text it wrote (``WhisperResult.encoded``,
+        ``unprompted``, ``unprompted_frames``): training data for what reads them."""
+        encoded, states = self._encode(audio)
+        _, unprompted, frames = self._align(encoded, len(audio), text)
+        return states, unprompted, frames
+
     def transcribe(self, audio: np.ndarray, prefix: list[int], max_tokens: int = 0,
                    skip_words: frozenset[str] = frozenset(),
                    rivals: WakeRivals | None = None) -> WhisperResult:
@@ -283,12 +317,7 @@ class WhisperModel:
         With ``rivals``, a text that begins with their wake word is weighed against them
         (``WhisperResult.wake_rival``).
         """
-        pad = max(int(TRAILING_SILENCE_S * SAMPLE_RATE_HZ),
-                  int(MIN_WINDOW_S * SAMPLE_RATE_HZ) - len(audio))
-        x = np.concatenate([np.asarray(audio, dtype=np.float32), np.zeros(pad, np.float32)])
-        encoded = self._model.encode(self._ct2.StorageView.from_array(log_mel(x)[None]),
-                                     to_cpu=True)
-        states = np.array(encoded, dtype=np.float32)[0, : -(-len(audio) // ENCODER_HOP)]
+        encoded, states = self._encode(audio)
         duration_s = len(audio) / SAMPLE_RATE_HZ
         budget = int(MAX_TOKENS_BASE + MAX_TOKENS_PER_S * min(duration_s, 5.0))
         if max_tokens > 0:
@@ -307,17 +336,9 @@ class WhisperModel:
         text = collapse_repeats(self._tok.decode(ids[:cut]).strip() if cut else raw)
         unprompted: tuple[tuple[str, float], ...] = ()
         frames: tuple[int, ...] = ()
+        kept: list[int] = []
         if text:
-            kept = self._tok.encode(" " + text, add_special_tokens=False).ids
-            aligned = self._model.align(encoded, self._start[:1], [kept],
-                                        num_frames=max(2, len(audio) // HOP))[0]
-            unprompted = tuple((self._tok.decode([t]), float(p))
-                               for t, p in zip(kept, aligned.text_token_probs, strict=False))
-            per_token: list[set[int]] = [set() for _ in kept]
-            for token_index, time_index in aligned.alignments:
-                if 0 <= token_index < len(kept):
-                    per_token[token_index].add(time_index)
-            frames = tuple(len(f) for f in per_token)
+            kept, unprompted, frames = self._align(encoded, len(audio), text)
         rival = None
         if rivals is not None and text and \
                 self._tok.decode(kept[:1]).strip().lower() in rivals.wake:
