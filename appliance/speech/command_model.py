@@ -147,17 +147,22 @@ class CommandModel:
         return path
 
 
+def read_manifest(path: Path, error: type[RuntimeError], what: str, maker: str) -> Any:
+    """A model's JSON manifest; missing or unreadable is ``error``, naming the file and the
+    command (``maker``) that builds it."""
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise error(f"{what} manifest missing: {path} ({maker} builds it)") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise error(f"{what} manifest {path} unreadable: {exc}") from None
+
+
 def load_command_model(directory: Path | None = None) -> CommandModel:
     """Load and validate; every failure is a ``CommandModelError`` naming the file."""
     d = directory or SHIPPED_MODEL_DIR
     mpath, wpath = d / MANIFEST_NAME, d / WEIGHTS_NAME
-    try:
-        meta = json.loads(mpath.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise CommandModelError(f"command model manifest missing: {mpath} "
-                                "(make train-speech builds it)") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise CommandModelError(f"command model manifest {mpath} unreadable: {exc}") from None
+    meta = read_manifest(mpath, CommandModelError, "command model", "make train-speech")
     if not isinstance(meta, dict):
         raise CommandModelError(f"command model manifest {mpath} is not a JSON object")
     if meta.get("format_version") != FORMAT_VERSION:

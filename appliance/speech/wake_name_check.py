@@ -35,7 +35,7 @@ from typing import Any
 
 import numpy as np
 
-from appliance.speech.command_model import forward
+from appliance.speech.command_model import forward, read_manifest
 
 FORMAT_VERSION = 1
 SHIPPED_DIR = Path(__file__).resolve().parent / "data" / "wake_name_check"
@@ -133,14 +133,8 @@ def load_wake_name_check(whisper_weights_sha256: str, directory: Path | None = N
     ``WakeNameCheckError`` naming the file."""
     d = directory or SHIPPED_DIR
     mpath, wpath = d / MANIFEST_NAME, d / WEIGHTS_NAME
-    try:
-        meta = json.loads(mpath.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise WakeNameCheckError(f"wake word name check manifest missing: {mpath} "
-                                 "(make wake-name-check builds it)") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise WakeNameCheckError(f"wake word name check manifest {mpath} unreadable: "
-                                 f"{exc}") from None
+    meta = read_manifest(mpath, WakeNameCheckError, "wake word name check",
+                         "make wake-name-check")
     if not isinstance(meta, dict) or meta.get("format_version") != FORMAT_VERSION:
         raise WakeNameCheckError(f"wake word name check {mpath} is not format version "
                                  f"{FORMAT_VERSION}")
