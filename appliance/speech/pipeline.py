@@ -181,14 +181,23 @@ def _load_voice_bank(cfg: SpeechConfig, intents: Iterable[str]) -> WearerTemplat
 def _load_name_check(cfg: SpeechConfig) -> WakeNameCheck | None:
     """The whisper engine's wake word name check. Damaged or missing files are an
     ``EngineUnavailable``, as for damaged weights: the check guards every motion command, so
-    the voice process does not start without the one it was configured with."""
+    the voice process does not start without the one it was configured with. One trained for
+    other Whisper weights than the configured ones (the float model) is logged and left out,
+    as the voice bank is: the names' check without the prompt still runs."""
     if cfg.engine != "whisper" or not cfg.whisper_name_check:
         return None
-    from appliance.speech.wake_name_check import WakeNameCheckError, load_wake_name_check
+    from appliance.speech.wake_name_check import (
+        OtherWhisperWeights,
+        WakeNameCheckError,
+        load_wake_name_check,
+    )
     from appliance.speech.whisper_model import WhisperUnavailable, weights_sha256
 
     try:
         return load_wake_name_check(weights_sha256(cfg.whisper_model_dir))
+    except OtherWhisperWeights as exc:
+        log.warning("speech: %s: the whisper engine runs without it", exc)
+        return None
     except (WakeNameCheckError, WhisperUnavailable) as exc:
         raise EngineUnavailable(f"{exc}; or set [speech] whisper_name_check = false") from None
 

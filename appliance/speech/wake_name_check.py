@@ -53,6 +53,11 @@ class WakeNameCheckError(RuntimeError):
     weights: one line."""
 
 
+class OtherWhisperWeights(WakeNameCheckError):
+    """A sound check trained on the states of other Whisper weights (the float model
+    configured, say): it cannot read these, and is left out like the voice bank."""
+
+
 def first_word_frames(unprompted: Sequence[tuple[str, float]], frames: Sequence[int]
                       ) -> tuple[str, int] | None:
     """The first word of an unprompted alignment and its encoder frames: its letter tokens up
@@ -143,8 +148,8 @@ def load_wake_name_check(whisper_weights_sha256: str, directory: Path | None = N
         raise WakeNameCheckError(f"wake word name check {mpath} was trained on another "
                                  "window of the states")
     if meta.get("whisper_weights_sha256") != whisper_weights_sha256:
-        raise WakeNameCheckError(f"wake word name check {mpath} was trained on the states of "
-                                 "other Whisper weights than the ones loaded")
+        raise OtherWhisperWeights(f"wake word name check {mpath} was trained on the states of "
+                                  "other Whisper weights than the ones loaded")
     if not wpath.is_file():
         raise WakeNameCheckError(f"wake word name check weights missing: {wpath}")
     if _sha256(wpath) != meta.get("weights_sha256"):

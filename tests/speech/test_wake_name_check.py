@@ -117,6 +117,18 @@ def test_a_damaged_check_keeps_the_voice_process_down(monkeypatch, tmp_path):
         SpeechPipeline.from_config(engine="whisper")
 
 
+def test_a_check_for_other_whisper_weights_is_left_out_and_logged(caplog):
+    from appliance.speech.config import load_speech_config
+    from appliance.speech.pipeline import _load_name_check
+    from appliance.speech.whisper_model import float_model_dir
+
+    cfg = load_speech_config(None).replace(whisper_model_dir=float_model_dir())
+    with caplog.at_level(logging.WARNING):
+        assert _load_name_check(cfg) is None  # the shipped check reads the int8 copy's states
+    assert "other Whisper weights" in caplog.text and "runs without it" in caplog.text
+    assert _load_name_check(load_speech_config(None)) is not None
+
+
 class FixedCheck(WakeNameCheck):
     """The check's decision where a test needs a given one (the engine's use is tested)."""
 
