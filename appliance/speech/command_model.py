@@ -158,6 +158,22 @@ def read_manifest(path: Path, error: type[RuntimeError], what: str, maker: str) 
         raise error(f"{what} manifest {path} unreadable: {exc}") from None
 
 
+def read_weights(path: Path, sha256: object, manifest_name: str, error: type[RuntimeError],
+                 what: str) -> dict[str, np.ndarray]:
+    """A model's npz weights as float32 arrays, after checking them against the sha256 its
+    manifest (``manifest_name``) records; missing, altered or unreadable is ``error``."""
+    if not path.is_file():
+        raise error(f"{what} weights missing: {path}")
+    if _sha256(path) != sha256:
+        raise error(f"{what} weights {path} do not match the sha256 in {manifest_name} "
+                    "(corrupt or replaced)")
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            return {k: np.asarray(z[k], dtype=np.float32) for k in z.files}
+    except Exception as exc:  # numpy raises ValueError/OSError/zipfile errors
+        raise error(f"{what} weights {path} unreadable: {exc}") from None
+
+
 def load_command_model(directory: Path | None = None) -> CommandModel:
     """Load and validate; every failure is a ``CommandModelError`` naming the file."""
     d = directory or SHIPPED_MODEL_DIR
@@ -173,16 +189,8 @@ def load_command_model(directory: Path | None = None) -> CommandModel:
     if (front.get("melspectrogram_sha256") != MEL_SHA256
             or front.get("embedding_model_sha256") != EMBEDDING_SHA256):
         raise CommandModelError(f"command model {mpath} was trained on another front end")
-    if not wpath.is_file():
-        raise CommandModelError(f"command model weights missing: {wpath}")
-    if _sha256(wpath) != meta.get("weights_sha256"):
-        raise CommandModelError(f"command model weights {wpath} do not match the sha256 in "
-                                f"{mpath.name} (corrupt or replaced)")
-    try:
-        with np.load(wpath, allow_pickle=False) as z:
-            arrays = {k: np.asarray(z[k], dtype=np.float32) for k in z.files}
-    except Exception as exc:  # numpy raises ValueError/OSError/zipfile errors
-        raise CommandModelError(f"command model weights {wpath} unreadable: {exc}") from None
+    arrays = read_weights(wpath, meta.get("weights_sha256"), mpath.name, CommandModelError,
+                          "command model")
     try:
         classes = tuple(str(c) for c in meta["classes"])
         canonical = {str(k): str(v) for k, v in meta["canonical"].items()}

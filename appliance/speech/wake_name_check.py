@@ -35,7 +35,7 @@ from typing import Any
 
 import numpy as np
 
-from appliance.speech.command_model import forward, read_manifest
+from appliance.speech.command_model import forward, read_manifest, read_weights
 
 FORMAT_VERSION = 1
 SHIPPED_DIR = Path(__file__).resolve().parent / "data" / "wake_name_check"
@@ -150,19 +150,13 @@ def load_wake_name_check(whisper_weights_sha256: str, directory: Path | None = N
     if meta.get("whisper_weights_sha256") != whisper_weights_sha256:
         raise OtherWhisperWeights(f"wake word name check {mpath} was trained on the states of "
                                   "other Whisper weights than the ones loaded")
-    if not wpath.is_file():
-        raise WakeNameCheckError(f"wake word name check weights missing: {wpath}")
-    if _sha256(wpath) != meta.get("weights_sha256"):
-        raise WakeNameCheckError(f"wake word name check weights {wpath} do not match the "
-                                 f"sha256 in {mpath.name} (corrupt or replaced)")
+    arrays = read_weights(wpath, meta.get("weights_sha256"), mpath.name, WakeNameCheckError,
+                          "wake word name check")
     try:
-        with np.load(wpath, allow_pickle=False) as z:
-            arrays = {k: np.asarray(z[k], dtype=np.float32) for k in z.files}
         layers = tuple((arrays[f"w{i}"], arrays[f"b{i}"]) for i in range(int(meta["n_layers"])))
         mean, scale, threshold = arrays["mean"], arrays["scale"], float(meta["threshold"])
-    except Exception as exc:  # numpy's zip/format errors, a missing key or number
-        raise WakeNameCheckError(f"wake word name check {wpath}: unreadable or incomplete "
-                                 f"({exc})") from None
+    except (KeyError, TypeError, ValueError) as exc:  # a missing array or number
+        raise WakeNameCheckError(f"wake word name check {wpath}: incomplete ({exc})") from None
     dim, ok = FEATURE_DIM, bool(layers)
     for w, b in layers:
         ok = ok and w.ndim == 2 and w.shape[0] == dim and b.shape == (w.shape[1],)
