@@ -23,7 +23,7 @@ speech-noise-change: $(STAMP)
 #   make speech-tts-deps   the synthesizers the training voices need (Debian contrib/non-free)
 #   make train-speech      regenerate the synthetic training set and the model, from scratch
 #   make wake-name-check   the whisper engine's wake word name check (wake_name_check.py;
-#                          about 11 min here, from scratch, fixed seed)
+#                          about 10 min here, from scratch, fixed seed)
 #   make speech-anchor-bank  the training voices' clips that wearer adaptation fits against
 #   make wearer-bench      enroll each held-out voice from separate takes, score before/after
 #   make voice-bank        the whisper engine's bank of training voices' takes (voice_bank.py;
