@@ -18,7 +18,8 @@
 
 The names are not the sentences of ``benchmarks/speech_near_misses.py --no-wake``: its
 "Roberta" and "nobody" are in no training sentence, and none of its sentences is said as
-it stands (other commands after its names). Deterministic for a seed; about 10 min here (586 s on 2 cores).
+it stands (other commands after its names). Deterministic for a seed; about 10 min here
+(586 s on 2 cores).
 """
 
 from __future__ import annotations
