@@ -218,6 +218,11 @@ class WhisperRecognizer:
             if names and len(self.wake_words) == 1 else None
         self._known = {w for p in vocab.phrases for w in p.split()} | self._skip_words
         self._stop_words = frozenset(vocab.stop_words)
+        #: Words that name one intent alone (``CommandVocabulary.naming_words``): a take
+        #: nearest by sound may not contradict them.
+        self._naming = vocab.naming_words()
+        intent_of = dict(vocab.intent_of)
+        self._stop_intents = frozenset(intent_of[w] for w in vocab.stop_words if w in intent_of)
         phrases = vocab.prompt_phrases or vocab.phrases[-7:]
         wake = vocab.wake_word.capitalize()
         # "Robot. Robot, keep moving. ... Robot.": the wake word alone at both ends keeps a
@@ -567,6 +572,16 @@ class WhisperRecognizer:
         if not match.accepted_by(rule):
             log.debug("speech: whisper wrote %r; %s: not clear enough, nothing", result.text,
                       how)
+            return words
+        named = sorted({w.text for w in words if self._naming.get(w.text, match.intent)
+                        != match.intent})
+        if named and match.intent not in self._stop_intents:
+            # The text's own heard words say which command it is about (a copy of the
+            # prompt leaves none): "Robot, keep." nearest a take of "robot, sit" in fan
+            # noise would have seated the wearer at "robot, keep ... moving"
+            # (benchmarks/speech_paused_commands.py). A stop is not doubted: it holds.
+            log.info("speech: whisper wrote %r; %s, but its words %s name another command: "
+                     "nothing", result.text, how, ", ".join(repr(w) for w in named))
             return words
         said = [w for w in normalize_words(match.phrase) if w not in self.wake_words]
         log.info("speech: whisper wrote %r (mean log p %.2f), no command; %s: taken as %s",

@@ -92,6 +92,28 @@ class CommandVocabulary:
         return ({w for p in self.phrases for w in p.split()} | set(self.wake_word.split())
                 | set(self.fillers) | set(self.garbage))
 
+    def naming_words(self) -> dict[str, str]:
+        """Words that name one intent and no other: a phrase by themselves ("sit", "slow")
+        or the first word of two of its phrases ("keep", "don't"). A text that has one says
+        which command it is about, so a reading by sound that gives another intent
+        contradicts it (engine_whisper). Words two intents share ("up", "down", "go",
+        "walking") and the rest of a phrase ("this", "right") name nothing."""
+        uses: dict[str, set[str]] = {}
+        firsts: dict[tuple[str, str], int] = {}
+        for phrase, intent in self.intent_of:
+            words = phrase.split()
+            for w in words:
+                uses.setdefault(w, set()).add(intent)
+            firsts[(words[0], intent)] = firsts.get((words[0], intent), 0) + 1
+        alone = {p for p, _ in self.intent_of if " " not in p}
+        naming: dict[str, str] = {}
+        for w, intents in uses.items():
+            if len(intents) == 1:
+                (intent,) = intents
+                if w in alone or firsts.get((w, intent), 0) >= 2:
+                    naming[w] = intent
+        return naming
+
     def restrict(self, known: Iterable[str]) -> CommandVocabulary:
         """Drop phrases with words a decoder's dictionary lacks (they could never be heard)."""
         ok = set(known)

@@ -49,3 +49,17 @@ def test_jsgf_without_garbage():
 def test_empty_intents_refused():
     with pytest.raises(ValueError):
         CommandVocabulary.from_intents({"stop": ["robot", "please"]}, "robot")
+
+
+def test_the_words_that_name_one_command_alone():
+    vocab = CommandVocabulary.from_intents(load_dataset(default_dataset_path()).intents,
+                                           "robot")
+    naming = vocab.naming_words()
+    for word, intent in (("keep", "maintain"), ("sit", "sit"), ("slow", "slow_down"),
+                         ("faster", "speed_up"), ("stand", "stand"), ("stop", "stop"),
+                         ("forward", "walk"), ("don't", "maintain")):
+        assert naming[word] == intent
+    # Shared by two intents ("sit down", "slow down"; "speed up", "stand up"), or inside a
+    # phrase only: they name nothing.
+    for word in ("down", "up", "go", "walking", "speed", "this", "right", "the"):
+        assert word not in naming

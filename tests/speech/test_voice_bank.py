@@ -15,6 +15,7 @@ import pytest
 from appliance.speech import voice_bank
 from appliance.speech.engine_whisper import WhisperRecognizer
 from appliance.speech.evalset import HELDOUT_VOICES, TUNE_VOICES
+from appliance.speech.grammar import CommandVocabulary
 from appliance.speech.recognizer import EngineUnavailable
 from appliance.speech.training.data import TRAIN_VOICES
 from appliance.speech.voice_bank import VoiceBankUnavailable, load_voice_bank
@@ -144,3 +145,29 @@ def test_the_wearers_takes_speak_first_and_the_bank_for_the_rest(caplog):
                                templates=wearer)) == ["robot", "stand", "up"]
     # Far from both: nothing is guessed.
     assert _heard(_bank_engine("Robot, sand op.", -1.4, _seq(99), templates=wearer)) == []
+
+
+def test_a_take_that_contradicts_the_texts_own_command_word_gives_nothing(caplog):
+    """"Robot, keep." nearest a take of "robot, sit" once seated a wearer who said "robot,
+    keep ... moving": a word that names one command ("sit" here) outweighs a take of another
+    command. A stop is still taken: it holds."""
+    vocab = CommandVocabulary.from_intents(
+        {"stand": ["stand up", "get up"], "stop": ["stop moving", "stop"],
+         "sit": ["sit", "sit down"]}, "robot")
+    assert vocab.naming_words() == {"sit": "sit", "stop": "stop"}
+
+    def engine(text: str, encoded: np.ndarray) -> WhisperRecognizer:
+        # Unsure (-0.7), not too unsure to be read (-0.9): its words are heard.
+        model = TemplatedModel(WhisperResult(text, "", -0.7, 0.01, (), encoded))
+        return WhisperRecognizer(vocab, model=model,  # type: ignore[arg-type]
+                                 voice_bank=_templates())
+
+    with caplog.at_level(logging.INFO, logger="appliance.speech.engine_whisper"):
+        heard = _heard(engine("Robot, sit sand op.", _seq(10) + 0.01))
+    assert "stand" not in heard and "up" not in heard
+    assert any("'sit' name another command: nothing" in r.getMessage()
+               for r in caplog.records)
+    # The same take under a text whose words name nothing: taken.
+    assert _heard(engine("Robot, sand op.", _seq(10) + 0.01)) == ["robot", "stand", "up"]
+    # A take of stop is taken over any word.
+    assert _heard(engine("Robot, sit sand op.", _seq(20) + 0.01)) == ["robot", "stop"]
