@@ -218,6 +218,11 @@ class WhisperRecognizer:
             if names and len(self.wake_words) == 1 else None
         self._known = {w for p in vocab.phrases for w in p.split()} | self._skip_words
         self._stop_words = frozenset(vocab.stop_words)
+        #: The first words of a command that are no command themselves ("keep" of "keep
+        #: moving", "speed" of "speed up"): where a wearer who speaks slowly may pause.
+        self._command_heads = frozenset(
+            " ".join(p.split()[:k]) for p in vocab.phrases for k in range(1, len(p.split()))
+        ) - self._phrases
         #: Words that name one intent alone (``CommandVocabulary.naming_words``): a take
         #: nearest by sound may not contradict them.
         self._naming = vocab.naming_words()
@@ -245,6 +250,12 @@ class WhisperRecognizer:
         self.reset()
 
     def reset(self) -> None:
+        """Forget everything, the first words of a command cut by a pause too (between
+        unrelated recordings)."""
+        self._cut_command: list[str] | None = None
+        self._new_utterance()
+
+    def _new_utterance(self) -> None:
         self._frames: list[np.ndarray] = []
         self._levels_db: list[float] = []
         self._peak_db = -math.inf
@@ -255,7 +266,7 @@ class WhisperRecognizer:
         self._speculative = 0
 
     def start(self) -> None:
-        self.reset()
+        self._new_utterance()
 
     def feed(self, frame: np.ndarray) -> None:
         if len(self._frames) >= self._max_frames:
@@ -714,26 +725,76 @@ class WhisperRecognizer:
         """A command other than stop from a text that begins with the wake word, read without
         it when the encoder states around the wake word's end sound like a name or another
         word before the command (``name_check``, chosen on the tune voices: docs/speech.md).
-        Only there: the alignment places a wake word reliably only at the start. Stop is
-        never doubted: a false one ends in a hold."""
-        if self.name_check is None or result.encoded is None:
-            return words
+        Stop is never doubted: a false one ends in a hold."""
         after = self._said_after_wake([w.text for w in words])
         if not self._has_command(words) or set(after or ()) & self._stop_words:
             return words
+        if self._wake_sounds_like_a_name(result):
+            return tuple(w for w in words if w.text not in self.wake_words)
+        return words
+
+    def _wake_sounds_like_a_name(self, result: WhisperResult) -> bool:
+        """The name check's verdict on a text that begins with the wake word (logged when it
+        refuses); False when there is no check or nothing to weigh. Only at the start of a
+        text: the alignment places a wake word reliably only there."""
+        if self.name_check is None or result.encoded is None:
+            return False
         aligned = self._aligned_words(result)
         if not aligned or aligned[0][0] != self.wake_words[0] or len(self.wake_words) != 1:
-            return words  # not measured, or the text does not begin with the wake word
+            return False  # not measured, or the text does not begin with the wake word
         features = junction_features(result.encoded, aligned[0][1])
         p_wake = float(self.name_check.probability(features))
         if p_wake >= self.name_check.threshold:
             log.debug("speech: whisper wrote %r; the wake word sounds said (p=%.2f)",
                       result.text, p_wake)
-            return words
+            return False
         log.info("speech: whisper wrote %r, but where its wake word ends the audio sounds like "
                  "a name or another word before the command (p=%.2f < %.2f): read without it",
                  result.text, p_wake, self.name_check.threshold)
-        return tuple(w for w in words if w.text not in self.wake_words)
+        return True
+
+    def _join_cut_command(self, result: WhisperResult, words: tuple[Word, ...]
+                          ) -> tuple[Word, ...]:
+        """A command cut by a pause longer than the endpointer's hangover: "robot, keep"
+        ... "moving". The first utterance, the wake word and the first words of a command
+        that are no command themselves, gives the wake word alone (the gate arms its window)
+        and its words are kept; the next one, without the wake word, gives them joined with
+        its own when that is a command phrase, and the gate takes that only in the window.
+        Anything else after them gives nothing but a stop: the window armed here is for the
+        rest of that command, not for any command (before, such a first half armed
+        nothing). A wake word like a name is weighed as for a whole command."""
+        head, self._cut_command = self._cut_command, None
+        texts = [w.text for w in words]
+        if head is not None and self._last_wake(texts) < 0 and texts:
+            rest = [t for t in texts if t not in self.vocab.fillers]
+            written = [t for t in self._reading(result.text) if t not in self.vocab.fillers]
+            if rest == [*written, OTHER_TOKEN]:  # ``_exact``'s, for words that are no phrase
+                rest = written
+            joined = [*head, *rest]
+            if rest == written and " ".join(joined) in self._phrases:
+                log.info("speech: whisper wrote %r: the rest of %r, cut by a pause: read as "
+                         "%r", result.text, " ".join(head), " ".join(joined))
+                confidence = min(w.confidence for w in words)
+                return tuple(Word(w, confidence) for w in joined)
+            if set(rest) & self._stop_words:
+                return words
+            log.info("speech: whisper wrote %r: not the rest of %r, and no stop: nothing",
+                     result.text, " ".join(head))
+            return ()
+        after = self._said_after_wake(texts)
+        # Exactly such words in the text, and the garbage word ``_exact`` gave them (not
+        # an unknown word of the text: "Robot, keep sorry." is no first half).
+        head = self._said_after_wake(self._reading(result.text))
+        if not after or not head or after != [*head, OTHER_TOKEN] or \
+                " ".join(head) not in self._command_heads:
+            return words
+        if self._wake_sounds_like_a_name(result):
+            return tuple(w for w in words if w.text not in self.wake_words)
+        log.info("speech: whisper wrote %r: the wake word and %r, the first words of a "
+                 "command: waiting for the rest", result.text, " ".join(head))
+        self._cut_command = head
+        at = self._last_wake(texts)
+        return words[: at + len(self.wake_words)]
 
     def finish(self, trailing_pause_s: float = 0.0) -> Transcript:
         self.deferred_ms = 0.0
@@ -746,9 +807,10 @@ class WhisperRecognizer:
         if not self._has_command(words):
             result, words = self._hear_loud_stretch(result, words)
         words = self._weigh_wake_by_sound(result, words)
+        words = self._join_cut_command(result, words)
         self.last_result = result
         if words and OTHER_TOKEN in (w.text for w in words):
             log.info("speech: whisper wrote %r (mean log p %.2f): words that are no command",
                      result.text, result.avg_logprob)
-        self.reset()
+        self._new_utterance()
         return Transcript(words)
