@@ -760,9 +760,9 @@ class WhisperRecognizer:
         that are no command themselves, gives the wake word alone (the gate arms its window)
         and its words are kept; the next one, without the wake word, gives them joined with
         its own when that is a command phrase, and the gate takes that only in the window.
-        Anything else after them gives nothing but a stop: the window armed here is for the
-        rest of that command, not for any command (before, such a first half armed
-        nothing). A wake word like a name is weighed as for a whole command."""
+        Anything else without the wake word after them gives nothing: the window armed here
+        is for the rest of that command alone (before, such a first half armed nothing). A
+        wake word like a name is weighed as for a whole command."""
         head, self._cut_command = self._cut_command, None
         texts = [w.text for w in words]
         if head is not None and self._last_wake(texts) < 0 and texts:
@@ -776,10 +776,12 @@ class WhisperRecognizer:
                          "%r", result.text, " ".join(head), " ".join(joined))
                 confidence = min(w.confidence for w in words)
                 return tuple(Word(w, confidence) for w in joined)
-            if set(rest) & self._stop_words:
-                return words
-            log.info("speech: whisper wrote %r: not the rest of %r, and no stop: nothing",
-                     result.text, " ".join(head))
+            # Not even a stop: before, such first words armed nothing, and the lone "up" of
+            # "robot, speed ... up" is written "Robot, stop." (its wake word copied), which
+            # the window would then take (speech_paused_commands.py, tune). A stop with
+            # the wake word is heard as ever.
+            log.info("speech: whisper wrote %r: not the rest of %r: nothing", result.text,
+                     " ".join(head))
             return ()
         after = self._said_after_wake(texts)
         # Exactly such words in the text, and the garbage word ``_exact`` gave them (not

@@ -54,14 +54,18 @@ def test_the_rest_is_taken_once_and_only_after_its_first_words():
     assert _say(rec, model, "Up.") != ["speed", "up"]
 
 
-def test_after_the_first_words_only_their_rest_or_a_stop_is_heard():
+def test_after_the_first_words_only_their_rest_is_heard_without_the_wake_word():
     rec, model = _engine()
     _say(rec, model, "Robot, speed.")
     # Before, "robot, speed" armed nothing, so a command without the wake word after it was
     # refused; the window armed now is for the rest of the command only.
     assert _say(rec, model, "Stand up.") == []
+    # Not a stop without the wake word either: the lone "up" of "robot, speed ... up" can
+    # be written "Stop.", and a said stop has its wake word.
     _say(rec, model, "Robot, speed.")
-    assert _say(rec, model, "Stop.") == ["stop"]
+    assert _say(rec, model, "Stop.") == []
+    _say(rec, model, "Robot, speed.")
+    assert _say(rec, model, "Robot, stop.") == ["robot", "stop"]
     _say(rec, model, "Robot, speed.")
     assert _say(rec, model, "Up there.") == []  # more than the rest
     _say(rec, model, "Robot, speed.")
