@@ -14,7 +14,8 @@ another one (a pause must never turn a command into a different motion).
 The short pause (0.3 s) is under the long hangover (0.5 s): one utterance. The longer ones
 end the utterance at the pause: "robot" alone arms the gate for ``wake_window_s`` (3 s) and
 the command after it is taken in that window; a command cut inside ("robot, speed" + "up")
-is only heard when its first word is a command of its own ("robot, stand").
+is heard when its first word is a command of its own ("robot, stand"), and with the Whisper
+engine when the rest comes in the window its first words armed (the engine joins them).
 """
 
 from __future__ import annotations

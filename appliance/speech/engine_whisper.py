@@ -252,7 +252,8 @@ class WhisperRecognizer:
     def reset(self) -> None:
         """Forget everything, the first words of a command cut by a pause too (between
         unrelated recordings)."""
-        self._cut_command: list[str] | None = None
+        #: The first words of a command cut by a pause, and the audio they were heard in.
+        self._cut_command: tuple[list[str], np.ndarray] | None = None
         self._new_utterance()
 
     def _new_utterance(self) -> None:
@@ -755,46 +756,44 @@ class WhisperRecognizer:
 
     def _join_cut_command(self, result: WhisperResult, words: tuple[Word, ...]
                           ) -> tuple[Word, ...]:
-        """A command cut by a pause longer than the endpointer's hangover: "robot, keep"
-        ... "moving". The first utterance, the wake word and the first words of a command
-        that are no command themselves, gives the wake word alone (the gate arms its window)
-        and its words are kept; the next one, without the wake word, gives them joined with
-        its own when that is a command phrase, and the gate takes that only in the window.
-        Anything else without the wake word after them gives nothing: the window armed here
-        is for the rest of that command alone (before, such a first half armed nothing). A
-        wake word like a name is weighed as for a whole command."""
-        head, self._cut_command = self._cut_command, None
+        """A command cut by a pause longer than the endpointer's hangover: "robot, speed"
+        ... "up". The first utterance, the wake word and the first words of a command that
+        are no command themselves, gives the wake word alone (the gate arms its window) and
+        its audio is kept. The next one, without the wake word, is heard again joined to it
+        (Whisper wrote the lone "up" "Robot, stop.", its wake word copied): a command that
+        begins with those first words is taken, without the wake word, so the gate takes it
+        only in the window. Anything else without the wake word after them gives nothing,
+        not even a stop: the window armed here is for the rest of that command alone
+        (before, such first words armed nothing). All checks of a whole command apply to the
+        joined hearing, the name check too."""
+        cut, self._cut_command = self._cut_command, None
         texts = [w.text for w in words]
-        if head is not None and self._last_wake(texts) < 0 and texts:
-            rest = [t for t in texts if t not in self.vocab.fillers]
-            written = [t for t in self._reading(result.text) if t not in self.vocab.fillers]
-            if rest == [*written, OTHER_TOKEN]:  # ``_exact``'s, for words that are no phrase
-                rest = written
-            joined = [*head, *rest]
-            if rest == written and " ".join(joined) in self._phrases:
-                log.info("speech: whisper wrote %r: the rest of %r, cut by a pause: read as "
-                         "%r", result.text, " ".join(head), " ".join(joined))
-                confidence = min(w.confidence for w in words)
-                return tuple(Word(w, confidence) for w in joined)
-            # Not even a stop: before, such first words armed nothing, and the lone "up" of
-            # "robot, speed ... up" is written "Robot, stop." (its wake word copied), which
-            # the window would then take (speech_paused_commands.py, tune). A stop with
-            # the wake word is heard as ever.
-            log.info("speech: whisper wrote %r: not the rest of %r: nothing", result.text,
-                     " ".join(head))
+        if cut is not None and self._last_wake(texts) < 0:
+            head, audio = cut
+            joined = self._transcribe(np.concatenate([audio, *self._frames]))
+            again = self._weigh_wake_by_sound(joined, self._read(joined))
+            heard = [w.text for w in again]
+            after = self._said_after_wake(heard)
+            if after is not None and after[: len(head)] == head and self._has_command(again):
+                log.info("speech: whisper wrote %r after %r; the two heard as one: %r (mean "
+                         "log p %.2f): taken in the window", result.text, " ".join(head),
+                         joined.text, joined.avg_logprob)
+                return again[self._last_wake(heard) + len(self.wake_words) :]
+            log.info("speech: whisper wrote %r after %r; the two heard as one: %r: not the "
+                     "rest of it, nothing", result.text, " ".join(head), joined.text)
             return ()
         after = self._said_after_wake(texts)
         # Exactly such words in the text, and the garbage word ``_exact`` gave them (not
         # an unknown word of the text: "Robot, keep sorry." is no first half).
-        head = self._said_after_wake(self._reading(result.text))
-        if not after or not head or after != [*head, OTHER_TOKEN] or \
-                " ".join(head) not in self._command_heads:
+        first = self._said_after_wake(self._reading(result.text))
+        if not after or not first or after != [*first, OTHER_TOKEN] or \
+                " ".join(first) not in self._command_heads:
             return words
         if self._wake_sounds_like_a_name(result):
             return tuple(w for w in words if w.text not in self.wake_words)
         log.info("speech: whisper wrote %r: the wake word and %r, the first words of a "
-                 "command: waiting for the rest", result.text, " ".join(head))
-        self._cut_command = head
+                 "command: waiting for the rest", result.text, " ".join(first))
+        self._cut_command = (first, np.concatenate(self._frames))
         at = self._last_wake(texts)
         return words[: at + len(self.wake_words)]
 
