@@ -96,6 +96,12 @@ wav=$(ls /opt/exovoice/venv/lib/python3*/site-packages/appliance/speech/data/dem
 heard=$(runuser -u exovoice -- /opt/exovoice/venv/bin/exovoice transcribe \
         --config /boot/firmware/exovoice.toml "$wav" 2>&1 | tr '\n' ' ')
 echo "PROBE heard_demo $heard"
+# A motion command goes through the wake word's name check as well (a stop never does).
+wav=$(ls /opt/exovoice/venv/lib/python3*/site-packages/appliance/speech/data/demo/02_stand.wav \
+      2>/dev/null | head -1)
+heard=$(runuser -u exovoice -- /opt/exovoice/venv/bin/exovoice -v transcribe \
+        --config /boot/firmware/exovoice.toml "$wav" 2>&1 | tr '\n' ' ')
+echo "PROBE heard_motion $heard"
 int8=$(ls /opt/exovoice/venv/lib/python3*/site-packages/appliance/speech/data/whisper_int8/ 2>&1)
 echo "PROBE whisper_int8 $(echo "$int8" | tr '\n' ' ')"
 echo "PROBE failed $(systemctl --failed --no-legend --plain | awk '{print $1}' | tr '\n' ' ')"
@@ -268,6 +274,10 @@ def check_good_boot(b: Boot, r: Results) -> None:
     r.check('"intent": "stop"' in heard, "the default speech engine hears the shipped "
             "'robot stop' recording as stop", heard[:300])
     r.check('"engine": "whisper"' in heard, "... and that engine is Whisper", heard[:300])
+    motion = first(b, "heard_motion")
+    r.check('"intent": "stand"' in motion and "name check" in motion,
+            "... and the 'robot, stand up' recording as stand, through the wake word's name "
+            "check", motion[:300])
     int8 = first(b, "whisper_int8")
     r.check("model.bin" in int8 and "QUANTIZED_INT8" in int8,
             "Whisper's int8 copy is in the image (no float copies at load)", int8[:200])

@@ -194,12 +194,15 @@ def _load_name_check(cfg: SpeechConfig) -> WakeNameCheck | None:
     from appliance.speech.whisper_model import WhisperUnavailable, weights_sha256
 
     try:
-        return load_wake_name_check(weights_sha256(cfg.whisper_model_dir))
+        check = load_wake_name_check(weights_sha256(cfg.whisper_model_dir))
     except OtherWhisperWeights as exc:
         log.warning("speech: %s: the whisper engine runs without it", exc)
         return None
     except (WakeNameCheckError, WhisperUnavailable) as exc:
         raise EngineUnavailable(f"{exc}; or set [speech] whisper_name_check = false") from None
+    log.info("speech: the whisper engine with the wake word's name check (threshold %.2f)",
+             check.threshold)
+    return check
 
 
 class SpeechPipeline:
