@@ -218,11 +218,9 @@ class WhisperRecognizer:
             if names and len(self.wake_words) == 1 else None
         self._known = {w for p in vocab.phrases for w in p.split()} | self._skip_words
         self._stop_words = frozenset(vocab.stop_words)
-        #: The first words of a command that are no command themselves ("keep" of "keep
-        #: moving", "speed" of "speed up"): where a wearer who speaks slowly may pause.
-        self._command_heads = frozenset(
-            " ".join(p.split()[:k]) for p in vocab.phrases for k in range(1, len(p.split()))
-        ) - self._phrases
+        #: Where a wearer who speaks slowly may pause inside a command
+        #: (``CommandVocabulary.command_heads``).
+        self._command_heads = vocab.command_heads()
         #: Words that name one intent alone (``CommandVocabulary.naming_words``): a take
         #: nearest by sound may not contradict them.
         self._naming = vocab.naming_words()

@@ -114,6 +114,13 @@ class CommandVocabulary:
                     naming[w] = intent
         return naming
 
+    def command_heads(self) -> frozenset[str]:
+        """The first words of a phrase that are no phrase themselves ("keep" of "keep
+        moving", "speed" of "speed up"): where a wearer who speaks slowly may pause inside a
+        command (engine_whisper joins the halves)."""
+        return frozenset(" ".join(p.split()[:k]) for p in self.phrases
+                         for k in range(1, len(p.split()))) - set(self.phrases)
+
     def restrict(self, known: Iterable[str]) -> CommandVocabulary:
         """Drop phrases with words a decoder's dictionary lacks (they could never be heard)."""
         ok = set(known)
