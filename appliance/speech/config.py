@@ -65,6 +65,10 @@ class SpeechConfig:
     #: (wake_name_check.py) before a command other than stop is taken from a text that
     #: begins with it. False: the text's own checks alone.
     whisper_name_check: bool = True
+    #: Where nothing else gave a command after a said wake word, every intent's phrase that
+    #: sounds nearest to the text scored against the audio without the prompt, and the
+    #: clearly likeliest taken (engine_whisper, PHRASE_SCORE_*). False: not scored.
+    whisper_phrase_scores: bool = True
     input_device: str = ""  # substring of the PortAudio device name; "" = default input
     #: The active wearer's profile (``exovoice enroll``); "" = the generic model.
     wearer: str = ""
@@ -194,6 +198,7 @@ def parse_speech_config(table: Any, source: str | None = None) -> SpeechConfig:
         whisper_model_dir=_path(s, "whisper_model_dir", None, base),
         whisper_voice_bank=s.boolean("whisper_voice_bank", d.whisper_voice_bank),
         whisper_name_check=s.boolean("whisper_name_check", d.whisper_name_check),
+        whisper_phrase_scores=s.boolean("whisper_phrase_scores", d.whisper_phrase_scores),
         input_device=s.string("input_device", d.input_device),
         wearer=_wearer(s),
         profiles_dir=_path(s, "profiles_dir", d.profiles_dir, base) or d.profiles_dir,

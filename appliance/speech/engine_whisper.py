@@ -141,6 +141,23 @@ RESCUE_MAX_LOGPROB = -0.5
 LOUD_STRETCH_DB = 10.0
 LOUD_STRETCH_MARGIN_S = 0.2
 LOUD_STRETCH_MIN_CUT_S = 0.3
+# The phrases scored against the audio: where a said wake word (no check found it copied or a
+# name) was followed by words that no rule read as a command, every intent's phrase that
+# sounds nearest to those words (``PhraseMatcher.nearest_of_each_intent``) is forced through
+# the decoder without the prompt, and the likeliest is taken when the mean log p of its
+# tokens after "Robot," is at least PHRASE_SCORE_MIN_LOGPROB and PHRASE_SCORE_MIN_MARGIN above
+# every other intent's. In noise Whisper's free text wanders ("Robot, man and speed." for
+# "robot, maintain speed", "Robot, stand up." copied from the prompt over a noise step that
+# hid "maintain speed"), while the said phrase stays the one the audio supports best. One
+# phrase per intent, not every phrase: each costs about 15 ms here (the decoder's projection
+# onto the whole vocabulary at every token), the seven about 100 ms, and only for utterances
+# that gave no command. Chosen on the tune voices (docs/speech.md), from one run with both
+# floors off over the full eval set and the 360 non-commands after the wake word
+# (benchmarks/speech_near_misses.py --more): -2.5 with margins of 1.5-2.5 rescued 4 commands
+# and fired on nothing more; -3.0 fired 2-4 more non-commands ("robot, stay here" as "stop
+# here", a "slow down a bit"); one step of slack from that edge, the middle of the margins.
+PHRASE_SCORE_MIN_LOGPROB = -2.0
+PHRASE_SCORE_MIN_MARGIN = 2.0
 
 
 #: Whisper's spellings of a stop word (value) said alone after the wake word; used only
@@ -174,7 +191,8 @@ class WhisperRecognizer:
                  templates: WearerTemplates | None = None,
                  voice_bank: WearerTemplates | None = None,
                  pronunciations: Pronunciations | None = None,
-                 name_check: WakeNameCheck | None = None) -> None:
+                 name_check: WakeNameCheck | None = None,
+                 phrase_scores: bool = True) -> None:
         try:
             self.model = model if model is not None else WhisperModel(model_dir)
         except WhisperUnavailable as exc:
@@ -212,6 +230,9 @@ class WhisperRecognizer:
         #: The phrase nearest by sound, the last reading of a text with the wake word and no
         #: command ("Robot, work forward."): phonetic_match.
         self._by_sound = self._phrase_matcher(vocab, pronunciations)
+        #: Phrases scored against the audio where nothing else gave a command
+        #: (PHRASE_SCORE_*); needs the matcher, which picks the candidates.
+        self._phrase_scores = phrase_scores and self._by_sound is not None
         self._skip_words = frozenset(self.wake_words) | frozenset(vocab.fillers)
         names = WAKE_RIVALS.get(vocab.wake_word.lower(), ())
         self._rivals = self.model.wake_rivals(frozenset({last, *self._wake_spellings}), names) \
@@ -673,7 +694,57 @@ class WhisperRecognizer:
             words = self._second_opinion(result, words)
         if not self._has_command(words):
             words = self._nearest_by_sound(result, words)
+        if not self._has_command(words):
+            words = self._likeliest_by_audio(result, words)
         return words
+
+    def _likeliest_by_audio(self, result: WhisperResult, words: tuple[Word, ...]
+                            ) -> tuple[Word, ...]:
+        """After a said wake word and words that no rule read as a command: the phrase the
+        audio supports best among every intent's nearest by sound, when it is likely and
+        clearly likelier than every other intent's (PHRASE_SCORE_*). Not for the first words
+        of a command ("Robot, speed."): the join waits for their rest. Like a take of the
+        voice bank, it may not contradict a heard word that names another command, unless
+        it is a stop."""
+        if not self._phrase_scores or self._by_sound is None or result.window is None:
+            return words
+        heard = self._said_after_wake(self._reading(result.text))
+        if not heard or " ".join(heard) in self._command_heads or \
+                not self._wake_written(result):
+            return words
+        candidates = self._by_sound.nearest_of_each_intent(heard)
+        if len(candidates) < 2:
+            return words
+        wake = self.vocab.wake_word.capitalize()
+        lead = self.model.token_count(f" {wake},")
+        logprobs = self.model.phrase_logprobs(
+            result, [f"{wake}, {phrase}." for phrase in candidates.values()])
+        scores = np.array([float(np.mean(lp[lead:])) for lp in logprobs])
+        order = np.argsort(-scores)
+        intents, phrases = list(candidates), list(candidates.values())
+        best, second = int(order[0]), int(order[1])
+        intent, phrase = intents[best], phrases[best]
+        margin = float(scores[best] - scores[second])
+        how = (f"scored against the audio, {phrase!r} is likeliest (mean log p "
+               f"{scores[best]:.2f}, {margin:.2f} above {phrases[second]!r})")
+        if scores[best] < PHRASE_SCORE_MIN_LOGPROB or margin < PHRASE_SCORE_MIN_MARGIN:
+            log.info("speech: whisper wrote %r; %s: not clear enough, nothing", result.text, how)
+            return words
+        # The text's words count here even where Whisper was unsure of them, but not where
+        # they were copied from the prompt (``command_support``): those were not heard.
+        support = self.command_support(result)
+        said = heard if support is None or support >= MIN_UNPROMPTED_P else []
+        named = sorted({w for w in said if self._naming.get(w, intent) != intent})
+        if named and intent not in self._stop_intents:
+            log.info("speech: whisper wrote %r; %s, but its words %s name another command: "
+                     "nothing", result.text, how, ", ".join(repr(w) for w in named))
+            return words
+        log.info("speech: whisper wrote %r (mean log p %.2f), no command; %s: taken as %s",
+                 result.text, result.avg_logprob, how, intent)
+        # Its share among the candidates (a softmax of their scores), for the gate's floor.
+        weights = np.exp(scores - scores[best])
+        confidence = float(1.0 / weights.sum())
+        return tuple(Word(w, confidence) for w in (*self.wake_words, *phrase.split()))
 
     def _loud_stretch(self) -> tuple[int, int] | None:
         """Frames [start, end) of the utterance's loud stretch (``LOUD_STRETCH_DB``), with

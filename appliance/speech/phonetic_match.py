@@ -145,3 +145,17 @@ class PhraseMatcher:
         conflict = next((p for p, other, _ in self._phrases
                          if other != intent and f" {p} " in said), None)
         return PhoneticMatch(intent, phrase, d1, d2 - d1, conflict)
+
+    def nearest_of_each_intent(self, words: Sequence[str]) -> dict[str, str]:
+        """For every intent, its phrase that sounds nearest to ``words``: the candidates the
+        audio then decides between (``engine_whisper``, the phrases scored against the audio).
+        Words the dictionary lacks are left out here, as this only picks candidates; with
+        none left, every intent's first phrase."""
+        known = [p for w in words if (p := self._pron.phones(w)) is not None]
+        heard = tuple(ph for p in known for ph in p)
+        nearest: dict[str, tuple[float, str]] = {}
+        for phrase, intent, phones in self._phrases:
+            d = edit_distance(heard, phones) / len(phones) if heard else 0.0
+            if intent not in nearest or d < nearest[intent][0]:
+                nearest[intent] = (d, phrase)
+        return {intent: phrase for intent, (_, phrase) in nearest.items()}

@@ -275,6 +275,7 @@ class SpeechPipeline:
             pocketsphinx=cfg.pocketsphinx, command_model_dir=cfg.command_model_dir,
             whisper_model_dir=cfg.whisper_model_dir, whisper_templates=templates,
             whisper_voice_bank=bank, whisper_name_check=_load_name_check(cfg),
+            whisper_phrase_scores=cfg.whisper_phrase_scores,
         )
         vocab = getattr(recognizer, "vocab", vocab)
         return cls(cfg, recognizer, vocab, parser)

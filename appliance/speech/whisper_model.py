@@ -91,6 +91,10 @@ class WhisperResult:
     # the first word without the prompt, and the log p by which the written word beats it
     # (negative: the audio fits the rival better). None when not measured.
     wake_rival: tuple[str, float] | None = None
+    # The encoder's whole output (padding included, shape [1, frames, 384]), kept so that
+    # ``phrase_logprobs`` can score texts against this audio without encoding it again.
+    window: np.ndarray | None = dataclasses.field(default=None, compare=False, repr=False)
+    n_samples: int = 0  # the audio's length, for the alignment's frame count
 
 
 @dataclasses.dataclass(frozen=True)
@@ -293,6 +297,22 @@ class WhisperModel:
                 per_token[token_index].add(time_index)
         return kept, unprompted, tuple(len(f) for f in per_token)
 
+    def phrase_logprobs(self, result: WhisperResult, texts: Sequence[str]
+                        ) -> list[np.ndarray]:
+        """Each of ``texts`` forced through the decoder against ``result``'s audio without the
+        prompt, in one batch: the log probability of each of its tokens. What the audio
+        alone says of each candidate, where the free decoding wrote something else. About
+        15 ms per text here (the decoder's projection onto the vocabulary at every token)."""
+        if result.window is None or not texts:
+            return []
+        ids = [self._tok.encode(" " + t, add_special_tokens=False).ids for t in texts]
+        batch = self._ct2.StorageView.from_array(
+            np.ascontiguousarray(np.repeat(result.window, len(ids), axis=0)))
+        aligned = self._model.align(batch, self._start[:1], ids,
+                                    num_frames=max(2, result.n_samples // HOP))
+        return [np.log(np.maximum(np.asarray(a.text_token_probs, dtype=np.float64), 1e-12))
+                for a in aligned]
+
     def aligned_states(self, audio: np.ndarray, text: str
                        ) -> tuple[np.ndarray, tuple[tuple[str, float], ...], tuple[int, ...]]:
         """The encoder states of ``audio`` and ``text`` aligned to them without the prompt, as
@@ -344,4 +364,5 @@ class WhisperModel:
                 self._tok.decode(kept[:1]).strip().lower() in rivals.wake:
             rival = self._wake_rival(encoded, kept[0], rivals)
         return WhisperResult(text, raw, float(result.scores[0]), float(result.no_speech_prob),
-                             unprompted, states, frames, rival)
+                             unprompted, states, frames, rival, np.array(encoded, np.float32),
+                             len(audio))
