@@ -146,9 +146,9 @@ LOUD_STRETCH_MIN_CUT_S = 0.3
 # sounds nearest to those words (``PhraseMatcher.nearest_of_each_intent``) is forced through
 # the decoder without the prompt, and the likeliest is taken when the mean log p of its
 # tokens after "Robot," is at least PHRASE_SCORE_MIN_LOGPROB and PHRASE_SCORE_MIN_MARGIN above
-# every other intent's. In noise Whisper's free text wanders ("Robot, man and speed." for
-# "robot, maintain speed", "Robot, stand up." copied from the prompt over a noise step that
-# hid "maintain speed"), while the said phrase stays the one the audio supports best. One
+# every other intent's. Whisper's free text wanders from what was said ("Robot, man and
+# speed." for "robot, maintain speed", "Robot, fast up." for "robot, faster" over a noise
+# step), while the said phrase stays the one the audio supports best. One
 # phrase per intent, not every phrase: each costs about 15 ms here (the decoder's projection
 # onto the whole vocabulary at every token), the seven about 100 ms, and only for utterances
 # that gave no command. Chosen on the tune voices (docs/speech.md), from one run with both
