@@ -26,6 +26,7 @@ import dataclasses
 import logging
 import math
 import time
+from collections.abc import Iterable
 from pathlib import Path
 
 import numpy as np
@@ -604,9 +605,8 @@ class WhisperRecognizer:
             log.debug("speech: whisper wrote %r; %s: not clear enough, nothing", result.text,
                       how)
             return words
-        named = sorted({w.text for w in words if self._naming.get(w.text, match.intent)
-                        != match.intent})
-        if named and match.intent not in self._stop_intents:
+        named = self._naming_another(match.intent, (w.text for w in words))
+        if named:
             # The text's own heard words say which command it is about (a copy of the
             # prompt leaves none): "Robot, keep." nearest a take of "robot, sit" in fan
             # noise would have seated the wearer at "robot, keep ... moving"
@@ -619,6 +619,14 @@ class WhisperRecognizer:
                  result.text, result.avg_logprob, how, match.intent)
         confidence = max(0.0, 1.0 - match.distance)
         return tuple(Word(w, confidence) for w in (*self.wake_words, *said))
+
+    def _naming_another(self, intent: str, heard: Iterable[str]) -> list[str]:
+        """The heard words that name a command other than ``intent`` (``naming_words``): a
+        second opinion (a take, the scores) may not contradict them. Nothing for a stop, which
+        is not doubted: it ends in a hold."""
+        if intent in self._stop_intents:
+            return []
+        return sorted({w for w in heard if self._naming.get(w, intent) != intent})
 
     @staticmethod
     def _phrase_matcher(vocab: CommandVocabulary, pronunciations: Pronunciations | None
@@ -734,8 +742,8 @@ class WhisperRecognizer:
         # they were copied from the prompt (``command_support``): those were not heard.
         support = self.command_support(result)
         said = heard if support is None or support >= MIN_UNPROMPTED_P else []
-        named = sorted({w for w in said if self._naming.get(w, intent) != intent})
-        if named and intent not in self._stop_intents:
+        named = self._naming_another(intent, said)
+        if named:
             log.info("speech: whisper wrote %r; %s, but its words %s name another command: "
                      "nothing", result.text, how, ", ".join(repr(w) for w in named))
             return words
