@@ -144,7 +144,8 @@ LOUD_STRETCH_MARGIN_S = 0.2
 LOUD_STRETCH_MIN_CUT_S = 0.3
 # The phrases scored against the audio: where a said wake word (no check found it copied or a
 # name) was followed by words that no rule read as a command, every intent's phrase that
-# sounds nearest to those words (``PhraseMatcher.nearest_of_each_intent``) is forced through
+# sounds nearest to those words (``PhraseMatcher.nearest_of_each_intent``; with a filler after
+# it where heard phones match one: "speed up now" for "Robot, speed up down.") is forced through
 # the decoder without the prompt, and the likeliest is taken when the mean log p of its
 # tokens after "Robot," is at least PHRASE_SCORE_MIN_LOGPROB and PHRASE_SCORE_MIN_MARGIN above
 # every other intent's. Whisper's free text wanders from what was said ("Robot, man and
@@ -639,7 +640,7 @@ class WhisperRecognizer:
             log.warning("speech: no pronunciation dictionary (%s): texts are read by their "
                         "exact words only", exc)
             return None
-        return PhraseMatcher(dict(vocab.intent_of), pron)
+        return PhraseMatcher(dict(vocab.intent_of), pron, trailing_fillers=vocab.fillers)
 
     def _nearest_by_sound(self, result: WhisperResult, words: tuple[Word, ...]
                           ) -> tuple[Word, ...]:

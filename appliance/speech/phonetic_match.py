@@ -120,13 +120,19 @@ class PhraseMatcher:
     word. A phrase with a word the dictionary lacks is left out (it can still be heard
     exactly)."""
 
-    def __init__(self, intent_of: Mapping[str, str], pronunciations: Pronunciations) -> None:
+    def __init__(self, intent_of: Mapping[str, str], pronunciations: Pronunciations,
+                 trailing_fillers: Sequence[str] = ()) -> None:
         self._pron = pronunciations
         self._phrases: list[tuple[str, str, tuple[str, ...]]] = []
         for phrase, intent in intent_of.items():
             phones = pronunciations.spell(phrase.split())
             if phones:
                 self._phrases.append((phrase, intent, phones))
+        # The candidates are also picked among the phrases said with a filler after them
+        # ("speed up now"): a misheard filler stays in the words ("Robot, speed up down."),
+        # and the phrase without it is then neither the nearest nor what was said.
+        self._tails = [(filler, tail) for filler in trailing_fillers
+                       if (tail := pronunciations.phones(filler))]
 
     def nearest(self, words: Sequence[str]) -> PhoneticMatch | None:
         """None when a word is not in the dictionary, or there is no phrase of two intents."""
@@ -149,13 +155,40 @@ class PhraseMatcher:
     def nearest_of_each_intent(self, words: Sequence[str]) -> dict[str, str]:
         """For every intent, its phrase that sounds nearest to ``words``: the candidates the
         audio then decides between (``engine_whisper``, the phrases scored against the audio).
+        A phrase may come with one of the trailing fillers after it ("speed up now").
         Words the dictionary lacks are left out here, as this only picks candidates; with
         none left, every intent's first phrase."""
         known = [p for w in words if (p := self._pron.phones(w)) is not None]
         heard = tuple(ph for p in known for ph in p)
         nearest: dict[str, tuple[float, str]] = {}
         for phrase, intent, phones in self._phrases:
-            d = edit_distance(heard, phones) / len(phones) if heard else 0.0
+            said, d = phrase, 0.0
+            if heard:
+                plain, tails = _distances_with_tails(phones, heard, [t for _, t in self._tails])
+                best = min(range(len(tails)), key=tails.__getitem__, default=None)
+                # Per phone of the phrase itself: a filler is taken when it matches heard
+                # phones, not for the length it adds.
+                if best is not None and tails[best] < plain:
+                    said, d = f"{phrase} {self._tails[best][0]}", tails[best] / len(phones)
+                else:
+                    d = plain / len(phones)
             if intent not in nearest or d < nearest[intent][0]:
-                nearest[intent] = (d, phrase)
+                nearest[intent] = (d, said)
         return {intent: phrase for intent, (_, phrase) in nearest.items()}
+
+
+def _distances_with_tails(ref: Sequence[str], hyp: Sequence[str],
+                          tails: Sequence[Sequence[str]]) -> tuple[int, list[int]]:
+    """Edit distance of ``hyp`` to ``ref`` and to ``ref`` followed by each of ``tails``, in one
+    pass over ``ref`` (the rows of ``evaluation.edit_distance``, continued per tail): the
+    candidates' fillers cost only their own phones."""
+    def rows(prev: list[int], phones: Sequence[str], start: int) -> list[int]:
+        for i, r in enumerate(phones, start):
+            cur = [i] + [0] * len(hyp)
+            for j, h in enumerate(hyp, 1):
+                cur[j] = min(prev[j] + 1, cur[j - 1] + 1, prev[j - 1] + (r != h))
+            prev = cur
+        return prev
+
+    last = rows(list(range(len(hyp) + 1)), ref, 1)
+    return last[-1], [rows(last, tail, len(ref) + 1)[-1] for tail in tails]

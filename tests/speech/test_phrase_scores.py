@@ -16,8 +16,14 @@ from appliance.speech.engine_whisper import (
     PHRASE_SCORE_MIN_MARGIN,
     WhisperRecognizer,
 )
+from appliance.speech.evaluation import edit_distance
 from appliance.speech.grammar import CommandVocabulary
-from appliance.speech.phonetic_match import PhraseMatcher, Pronunciations, default_dictionary
+from appliance.speech.phonetic_match import (
+    PhraseMatcher,
+    Pronunciations,
+    _distances_with_tails,
+    default_dictionary,
+)
 from appliance.speech.whisper_model import WhisperResult
 from tests.speech.speech_helpers import DEMO_DIR
 from tests.speech.test_whisper_engine import ScriptedModel, _speak
@@ -117,6 +123,35 @@ def test_each_intents_nearest_phrase_by_sound():
     for phrase, intent in vocab.intent_of:
         first.setdefault(intent, phrase)
     assert matcher.nearest_of_each_intent(["qzxv"]) == first
+
+
+def test_a_candidate_keeps_a_filler_said_after_it_when_its_sounds_are_heard():
+    """ "robot, speed up now" written "Robot, speed up down.": the filler is in the words,
+    misheard, so the candidate is the phrase with it; a filler is not taken for the length it
+    adds, only where heard phones match it."""
+    vocab = CommandVocabulary.from_intents(
+        {**INTENTS, "speed_up": ["speed up", "speed up a bit"]}, "robot")
+    pron = Pronunciations(default_dictionary())
+    plain = PhraseMatcher(dict(vocab.intent_of), pron)
+    with_fillers = PhraseMatcher(dict(vocab.intent_of), pron, trailing_fillers=vocab.fillers)
+    assert plain.nearest_of_each_intent(["speed", "up", "down"])["speed_up"] == \
+        "speed up a bit"
+    assert with_fillers.nearest_of_each_intent(["speed", "up", "down"])["speed_up"] == \
+        "speed up now"
+    # Words with nothing after the phrase keep the plain candidates.
+    for heard in (["man", "and", "speed"], ["sit", "out"], ["stand", "by", "me"]):
+        assert with_fillers.nearest_of_each_intent(heard) == \
+            plain.nearest_of_each_intent(heard)
+
+
+def test_the_distances_with_tails_are_those_of_each_whole_sequence():
+    rng = np.random.default_rng(5)
+    for _ in range(200):
+        ref, hyp = (list(rng.choice(list("abcd"), rng.integers(0, 7))) for _ in range(2))
+        tails = [list(rng.choice(list("abcd"), rng.integers(1, 4))) for _ in range(3)]
+        plain, with_tails = _distances_with_tails(ref, hyp, tails)
+        assert plain == edit_distance(ref, hyp)
+        assert with_tails == [edit_distance(ref + t, hyp) for t in tails]
 
 
 def test_the_real_model_scores_the_said_phrase_above_the_others():
