@@ -1,0 +1,109 @@
+"""The eval set's clean files as another microphone, room or speaker would give them.
+
+Every eval file is a synthetic voice at one level (peaks at -6 dBFS), dry (no room) and at the
+synthesizer's rate, and every choice of the engines was made on files like that. A wearer's
+headset, room and way of speaking move all three. This takes a split's clean commands and
+its distractors (with and without the wake word) and renders each through sox again:
+
+- ``quieter_20dB`` / ``quieter_30dB``: a lower input gain or a softer voice;
+- ``room``: sox ``reverb`` (reverberance 40 %, room scale 60 %, wet and dry mixed), the
+  sound of an open microphone in a living room rather than a close headset;
+- ``faster_1.3x`` / ``slower_0.7x``: sox ``tempo`` (time stretched, pitch kept), a quick
+  speaker and a slow one. Time stretching leaves artefacts that a natural fast speaker does
+  not have, so read it as a bound.
+
+It prints, per variant, the intent error rate of the commands and the false activations of
+the distractors next to the same files unchanged, all from one run on one core. Nothing is
+chosen on it: it shows where the engine stands outside the conditions it was tuned in.
+
+    python benchmarks/speech_recording_conditions.py [--engine whisper] [--split tune|heldout|both]
+        [--cpu N] [--evalset out/speech_evalset] [--variants NAME ...] [--config FILE]
+
+The eval set must exist (``make speech-evalset``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import shutil
+import subprocess
+import tempfile
+from pathlib import Path
+
+from speech_near_misses import pipeline_on_one_core
+
+from appliance.speech.evaluation import ManifestRow, Summary, read_manifest
+from appliance.speech.evaluation_runner import FileEvaluator
+
+#: name -> (sox effect arguments, factor on the speech's end time)
+VARIANTS: dict[str, tuple[tuple[str, ...], float]] = {
+    "unchanged": ((), 1.0),
+    "quieter_20dB": (("gain", "-20"), 1.0),
+    "quieter_30dB": (("gain", "-30"), 1.0),
+    "room": (("reverb", "40", "50", "60", "100", "0", "0"), 1.0),
+    "faster_1.3x": (("tempo", "-s", "1.3"), 1 / 1.3),
+    "slower_0.7x": (("tempo", "-s", "0.7"), 1 / 0.7),
+}
+
+
+def render(row: ManifestRow, effect: tuple[str, ...], factor: float, out: Path) -> ManifestRow:
+    """``row``'s file through sox ``effect`` (16 kHz, 16 bit, mono, repeatable dither)."""
+    if not effect:
+        return row
+    dst = out / row.wav.name
+    subprocess.run(["sox", "-R", "-q", str(row.wav), "-r", "16000", "-b", "16", "-c", "1",
+                    str(dst), *effect], check=True)
+    end = None if row.speech_end_s is None else row.speech_end_s * factor
+    return ManifestRow(dst, row.transcript, row.intent, row.condition, end, row.voice)
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--engine", default="whisper")
+    ap.add_argument("--config", type=Path, default=None, help="config file (default: shipped)")
+    ap.add_argument("--split", choices=("tune", "heldout", "both"), default="both")
+    ap.add_argument("--cpu", type=int, default=None, help="the CPU to pin to")
+    ap.add_argument("--evalset", type=Path, default=Path("out/speech_evalset"))
+    ap.add_argument("--variants", nargs="+", choices=list(VARIANTS), default=list(VARIANTS),
+                    help="only these (default: all)")
+    args = ap.parse_args()
+    if shutil.which("sox") is None:
+        raise SystemExit("sox not found: apt-get install sox")
+    splits = ("tune", "heldout") if args.split == "both" else (args.split,)
+    manifests = {s: args.evalset / s / "manifest.csv" for s in splits}
+    for split, path in manifests.items():
+        if not path.exists():
+            raise SystemExit(f"{path} not found: make speech-evalset (the {split} split)")
+    evaluator = FileEvaluator(pipeline_on_one_core(args))
+    for split, path in manifests.items():
+        rows = [r for r in read_manifest(path)
+                if r.condition == "clean" or r.condition.startswith("distractor")]
+        print(f"{args.engine} {split}: {sum(r.intent is not None for r in rows)} clean "
+              f"commands, {sum(r.intent is None for r in rows)} distractors", flush=True)
+        print(f"  {'variant':14s} {'IER':>16s} {'FA after wake':>14s} {'FA no wake':>11s} "
+              f"{'p50 / p95 ms':>14s}")
+        for name in args.variants:
+            effect, factor = VARIANTS[name]
+            commands, after_wake, other = Summary(), Summary(), Summary()
+            wrong: list[str] = []
+            with tempfile.TemporaryDirectory() as tmp:
+                for row in rows:
+                    trial = evaluator.run(render(row, effect, factor, Path(tmp)))
+                    which = commands if row.intent is not None else \
+                        after_wake if row.condition == "distractor_after_wake" else other
+                    which.add(trial)
+                    if trial.fired and trial.fired != [row.intent]:
+                        wrong.append(f"{row.wav.name} ({row.transcript!r}) -> {trial.fired}")
+            m = commands.metrics()
+            p50, p95 = m["latency_ms_p50"], m["latency_ms_p95"]
+            print(f"  {name:14s} {100 * (m['ier'] or 0):5.1f} % ({commands.intent_errors:2d}/"
+                  f"{commands.commands}) {after_wake.false_activations:5d}/"
+                  f"{after_wake.distractors:<8d} {other.false_activations:4d}/"
+                  f"{other.distractors:<6d} {p50:6.0f} / {p95:4.0f}", flush=True)
+            for line in wrong:
+                print(f"      fired: {line}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
