@@ -25,7 +25,7 @@ import os
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 
-from appliance.speech.evaluation import edit_distance
+from appliance.speech.evaluation import edit_distance, edit_distance_rows
 
 #: A phrase is the nearest only when at most this share of its phones must change (1 in 4:
 #: "haul" for "halt"), and the nearest phrase of any other intent is MIN_MARGIN farther.
@@ -180,15 +180,6 @@ class PhraseMatcher:
 def _distances_with_tails(ref: Sequence[str], hyp: Sequence[str],
                           tails: Sequence[Sequence[str]]) -> tuple[int, list[int]]:
     """Edit distance of ``hyp`` to ``ref`` and to ``ref`` followed by each of ``tails``, in one
-    pass over ``ref`` (the rows of ``evaluation.edit_distance``, continued per tail): the
-    candidates' fillers cost only their own phones."""
-    def rows(prev: list[int], phones: Sequence[str], start: int) -> list[int]:
-        for i, r in enumerate(phones, start):
-            cur = [i] + [0] * len(hyp)
-            for j, h in enumerate(hyp, 1):
-                cur[j] = min(prev[j] + 1, cur[j - 1] + 1, prev[j - 1] + (r != h))
-            prev = cur
-        return prev
-
-    last = rows(list(range(len(hyp) + 1)), ref, 1)
-    return last[-1], [rows(last, tail, len(ref) + 1)[-1] for tail in tails]
+    pass over ``ref``: the candidates' fillers cost only their own phones."""
+    last = edit_distance_rows(list(range(len(hyp) + 1)), ref, hyp)
+    return last[-1], [edit_distance_rows(last, tail, hyp, len(ref))[-1] for tail in tails]
