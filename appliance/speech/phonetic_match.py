@@ -131,8 +131,10 @@ class PhraseMatcher:
         # The candidates are also picked among the phrases said with a filler after them
         # ("speed up now"): a misheard filler stays in the words ("Robot, speed up down."),
         # and the phrase without it is then neither the nearest nor what was said.
-        self._tails = [(filler, tail) for filler in trailing_fillers
-                       if (tail := pronunciations.phones(filler))]
+        spelt = [(filler, tail) for filler in trailing_fillers
+                 if (tail := pronunciations.phones(filler))]
+        self._fillers = [filler for filler, _ in spelt]
+        self._filler_phones = [tail for _, tail in spelt]
 
     def nearest(self, words: Sequence[str]) -> PhoneticMatch | None:
         """None when a word is not in the dictionary, or there is no phrase of two intents."""
@@ -164,14 +166,14 @@ class PhraseMatcher:
         for phrase, intent, phones in self._phrases:
             said, d = phrase, 0.0
             if heard:
-                plain, tails = _distances_with_tails(phones, heard, [t for _, t in self._tails])
-                best = min(range(len(tails)), key=tails.__getitem__, default=None)
+                plain, tails = _distances_with_tails(phones, heard, self._filler_phones)
+                distance = plain
+                for filler, with_filler in zip(self._fillers, tails, strict=True):
+                    if with_filler < distance:
+                        said, distance = f"{phrase} {filler}", with_filler
                 # Per phone of the phrase itself: a filler is taken when it matches heard
                 # phones, not for the length it adds.
-                if best is not None and tails[best] < plain:
-                    said, d = f"{phrase} {self._tails[best][0]}", tails[best] / len(phones)
-                else:
-                    d = plain / len(phones)
+                d = distance / len(phones)
             if intent not in nearest or d < nearest[intent][0]:
                 nearest[intent] = (d, said)
         return {intent: phrase for intent, (_, phrase) in nearest.items()}
