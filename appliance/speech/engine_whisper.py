@@ -90,6 +90,17 @@ MIN_AVG_LOGPROB_WAKE_ALONE = -1.2
 # 43 / 29 / 36 %, no false activation in any.
 MIN_UNPROMPTED_P = 0.005
 MIN_UNPROMPTED_P_PARTIAL = 0.05
+# A text Whisper was unsure of, and unsure that anything was said, needs more of that
+# support. For the whine of the exoskeleton's own motors (benchmarks/speech_while_walking.py)
+# Whisper writes the prompt's "Robot, stop moving." at a mean log p of -0.84 .. -1.10 (inside
+# the stop rule's floor) and p(no speech) 0.29-0.59, its command words at p 0.005-0.016
+# without the prompt: just over MIN_UNPROMPTED_P. Commands said in noise that it was as
+# unsure of and that had as little support put p(no speech) at 0.21 or under. Chosen on the
+# tune voices (docs/speech.md, Measured): their false stops while walking had p(no speech)
+# 0.32 or more, their one such said stop 0.14.
+UNSURE_LOGPROB = -0.8
+UNSURE_NO_SPEECH_PROB = 0.25
+MIN_UNPROMPTED_P_UNSURE = 0.03
 # A wake word that begins the text counts as said only if the unprompted alignment gives it
 # at least this many encoder frames (20 ms each) of the audio. Whisper writes "Robot, stop."
 # for a lone "up" (the end of "robot, speed ... up" said with a pause), copying the wake word
@@ -360,6 +371,9 @@ class WhisperRecognizer:
         words = [w if w in self._known else OTHER_TOKEN for w in heard]
         support = self.command_support(result)
         floor = MIN_UNPROMPTED_P if final else MIN_UNPROMPTED_P_PARTIAL
+        if (result.avg_logprob < UNSURE_LOGPROB
+                and result.no_speech_prob > UNSURE_NO_SPEECH_PROB):
+            floor = max(floor, MIN_UNPROMPTED_P_UNSURE)
         if support is not None and support < floor:
             if final:
                 # Nothing, not the wake word alone: a copy of the prompt is no evidence that
@@ -368,9 +382,9 @@ class WhisperRecognizer:
                 # once a bystander's "slow down" fired in the window (benchmarks/
                 # speech_background_commands.py, docs/speech.md). A lone "robot" is written
                 # "Robot." and still arms.
-                log.info("speech: whisper wrote %r, but without the prompt its command words "
-                         "have p=%.3f (< %.3f): copied from the prompt, nothing heard",
-                         result.text, support, floor)
+                log.info("speech: whisper wrote %r (mean log p %.2f), but without the prompt "
+                         "its command words have p=%.3f (< %.3f): copied from the prompt, "
+                         "nothing heard", result.text, result.avg_logprob, support, floor)
                 return ()
             # The partial keeps the wake word: the endpointer then waits the long hangover
             # for a command after "robot," and a prompt in the headset is cut for it.

@@ -383,6 +383,35 @@ def test_command_words_the_audio_does_not_support_leave_the_wake_word_alone(monk
     assert [w.text for w in rec.finish().words] == ["robot", "stop", "moving"]
 
 
+@pytest.mark.parametrize(("avg_logprob", "no_speech", "stop_p", "heard"), [
+    # the motors' whine: the prompt's stop sentence, unsure of it and of any speech, its
+    # words barely supported
+    (-0.95, 0.45, 0.01, []),
+    # the same support from a text Whisper was surer of: a short command said, kept
+    (-0.5, 0.45, 0.01, ["robot", "stop", "moving"]),
+    # as unsure of the text, but sure there was speech: a stop said in noise, kept
+    (-0.95, 0.15, 0.01, ["robot", "stop", "moving"]),
+    # as unsure, with the support of words that were said: kept (the stop rule's floor)
+    (-1.05, 0.45, 0.06, ["robot", "stop", "moving"]),
+])
+def test_an_unsure_text_needs_more_support_from_the_audio(caplog, avg_logprob, no_speech,
+                                                           stop_p, heard):
+    """Whisper writes "Robot, stop moving." for the whine of the exoskeleton's motors, unsure
+    (mean log p about -0.9, p(no speech) 0.3-0.6) and with its words at p 0.005-0.016
+    without the prompt, just over the floor for a text it is sure of."""
+    import appliance.speech.engine_whisper as ew
+
+    text = WhisperResult("Robot, stop moving.", "", avg_logprob, no_speech,
+                         ((" Robot", 0.0), (",", 0.1), (" stop", stop_p),
+                          (" moving", stop_p), (".", 0.2)), None, (27, 3, 10, 12, 1))
+    assert ew.MIN_UNPROMPTED_P < stop_p < ew.MIN_UNPROMPTED_P_UNSURE or stop_p > 0.05
+    rec = WhisperRecognizer(_vocab(), model=ScriptedModel(text))  # type: ignore[arg-type]
+    _speak(rec, 50, 20)
+    with caplog.at_level(logging.INFO):
+        assert [w.text for w in rec.finish().words] == heard
+    assert ("copied from the prompt, nothing heard" in caplog.text) == (not heard)
+
+
 def test_a_wake_word_the_alignment_gives_no_time_is_read_as_not_said(caplog):
     # A lone "up" (the end of "robot, speed ... up" said with a pause) written "Robot,
     # stop.": "stop" has support, but the wake word was squeezed into one 20 ms frame.
