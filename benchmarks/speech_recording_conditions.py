@@ -28,11 +28,12 @@ import argparse
 import shutil
 import subprocess
 import tempfile
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from speech_near_misses import pipeline_on_one_core
 
-from appliance.speech.evaluation import ManifestRow, Summary, read_manifest
+from appliance.speech.evaluation import ManifestRow, Summary, TrialResult, read_manifest
 from appliance.speech.evaluation_runner import FileEvaluator
 
 #: name -> (sox effect arguments, factor on the speech's end time)
@@ -46,6 +47,27 @@ VARIANTS: dict[str, tuple[tuple[str, ...], float]] = {
 }
 
 
+@dataclass
+class VariantTally:
+    """One variant's figures: the commands (and the stops among them), the distractors after
+    the wake word and without it, and every file that fired something it should not."""
+
+    commands: Summary = field(default_factory=Summary)
+    stops: Summary = field(default_factory=Summary)
+    after_wake: Summary = field(default_factory=Summary)
+    other: Summary = field(default_factory=Summary)
+    wrong: list[str] = field(default_factory=list)
+
+    def add(self, row: ManifestRow, trial: TrialResult) -> None:
+        which = self.commands if row.intent is not None else \
+            self.after_wake if row.condition == "distractor_after_wake" else self.other
+        which.add(trial)
+        if row.intent == "stop":
+            self.stops.add(trial)
+        if trial.fired and trial.fired != [row.intent]:
+            self.wrong.append(f"{row.wav.name} ({row.transcript!r}) -> {trial.fired}")
+
+
 def render(row: ManifestRow, effect: tuple[str, ...], factor: float, out: Path) -> ManifestRow:
     """``row``'s file through sox ``effect`` (16 kHz, 16 bit, mono, repeatable dither)."""
     if not effect:
@@ -57,23 +79,34 @@ def render(row: ManifestRow, effect: tuple[str, ...], factor: float, out: Path) 
     return ManifestRow(dst, row.transcript, row.intent, row.condition, end, row.voice)
 
 
-def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def evalset_arguments(ap: argparse.ArgumentParser, variants: list[str]) -> None:
+    """The options of a benchmark that re-renders the eval set's files as ``variants``."""
     ap.add_argument("--engine", default="whisper")
     ap.add_argument("--config", type=Path, default=None, help="config file (default: shipped)")
     ap.add_argument("--split", choices=("tune", "heldout", "both"), default="both")
     ap.add_argument("--cpu", type=int, default=None, help="the CPU to pin to")
     ap.add_argument("--evalset", type=Path, default=Path("out/speech_evalset"))
-    ap.add_argument("--variants", nargs="+", choices=list(VARIANTS), default=list(VARIANTS),
+    ap.add_argument("--variants", nargs="+", choices=variants, default=variants,
                     help="only these (default: all)")
-    args = ap.parse_args()
-    if shutil.which("sox") is None:
-        raise SystemExit("sox not found: apt-get install sox")
+
+
+def split_manifests(args: argparse.Namespace) -> dict[str, Path]:
+    """Each selected split's manifest; a clear exit when the eval set is not there."""
     splits = ("tune", "heldout") if args.split == "both" else (args.split,)
     manifests = {s: args.evalset / s / "manifest.csv" for s in splits}
     for split, path in manifests.items():
         if not path.exists():
             raise SystemExit(f"{path} not found: make speech-evalset (the {split} split)")
+    return manifests
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    evalset_arguments(ap, list(VARIANTS))
+    args = ap.parse_args()
+    if shutil.which("sox") is None:
+        raise SystemExit("sox not found: apt-get install sox")
+    manifests = split_manifests(args)
     evaluator = FileEvaluator(pipeline_on_one_core(args))
     for split, path in manifests.items():
         rows = [r for r in read_manifest(path)
@@ -84,23 +117,17 @@ def main() -> int:
               f"{'p50 / p95 ms':>14s}")
         for name in args.variants:
             effect, factor = VARIANTS[name]
-            commands, after_wake, other = Summary(), Summary(), Summary()
-            wrong: list[str] = []
+            tally = VariantTally()
             with tempfile.TemporaryDirectory() as tmp:
                 for row in rows:
-                    trial = evaluator.run(render(row, effect, factor, Path(tmp)))
-                    which = commands if row.intent is not None else \
-                        after_wake if row.condition == "distractor_after_wake" else other
-                    which.add(trial)
-                    if trial.fired and trial.fired != [row.intent]:
-                        wrong.append(f"{row.wav.name} ({row.transcript!r}) -> {trial.fired}")
-            m = commands.metrics()
+                    tally.add(row, evaluator.run(render(row, effect, factor, Path(tmp))))
+            m = tally.commands.metrics()
             p50, p95 = m["latency_ms_p50"], m["latency_ms_p95"]
-            print(f"  {name:14s} {100 * (m['ier'] or 0):5.1f} % ({commands.intent_errors:2d}/"
-                  f"{commands.commands}) {after_wake.false_activations:5d}/"
-                  f"{after_wake.distractors:<8d} {other.false_activations:4d}/"
-                  f"{other.distractors:<6d} {p50:6.0f} / {p95:4.0f}", flush=True)
-            for line in wrong:
+            print(f"  {name:14s} {100 * (m['ier'] or 0):5.1f} % ({tally.commands.intent_errors:2d}/"
+                  f"{tally.commands.commands}) {tally.after_wake.false_activations:5d}/"
+                  f"{tally.after_wake.distractors:<8d} {tally.other.false_activations:4d}/"
+                  f"{tally.other.distractors:<6d} {p50:6.0f} / {p95:4.0f}", flush=True)
+            for line in tally.wrong:
                 print(f"      fired: {line}")
     return 0
 

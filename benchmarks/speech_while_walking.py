@@ -31,10 +31,11 @@ from pathlib import Path
 
 import numpy as np
 from speech_near_misses import pipeline_on_one_core
+from speech_recording_conditions import VariantTally, evalset_arguments, split_manifests
 
 from appliance.speech.capture import SAMPLE_RATE_HZ, read_wav, write_wav
 from appliance.speech.evalset import active_power
-from appliance.speech.evaluation import ManifestRow, Summary, read_manifest
+from appliance.speech.evaluation import ManifestRow, read_manifest
 from appliance.speech.evaluation_runner import FileEvaluator
 from appliance.speech.walking_noise import Gait, steady_gait, walking_noise
 
@@ -71,24 +72,14 @@ def render(row: ManifestRow, snr_db: float, gait: Gait, rng: np.random.Generator
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--engine", default="whisper")
-    ap.add_argument("--config", type=Path, default=None, help="config file (default: shipped)")
-    ap.add_argument("--split", choices=("tune", "heldout", "both"), default="both")
-    ap.add_argument("--cpu", type=int, default=None, help="the CPU to pin to")
-    ap.add_argument("--evalset", type=Path, default=Path("out/speech_evalset"))
-    ap.add_argument("--variants", nargs="+", choices=list(VARIANTS), default=list(VARIANTS),
-                    help="only these (default: all)")
+    evalset_arguments(ap, list(VARIANTS))
     ap.add_argument("--verbose", action="store_true",
                     help="the engine's log, each file's name before it")
     args = ap.parse_args()
     if args.verbose:
         logging.basicConfig(level=logging.INFO, format="    %(message)s")
         logging.getLogger("transitions").setLevel(logging.WARNING)
-    splits = ("tune", "heldout") if args.split == "both" else (args.split,)
-    manifests = {s: args.evalset / s / "manifest.csv" for s in splits}
-    for split, path in manifests.items():
-        if not path.exists():
-            raise SystemExit(f"{path} not found: make speech-evalset (the {split} split)")
+    manifests = split_manifests(args)
     evaluator = FileEvaluator(pipeline_on_one_core(args))
     gaits = {ups: steady_gait(30.0, speed_ups=ups) for ups in sorted({u for _, u in
                                                                       VARIANTS.values()})}
@@ -104,28 +95,20 @@ def main() -> int:
         for name in args.variants:
             snr_db, ups = VARIANTS[name]
             rng = np.random.default_rng(int(snr_db) * 10 + ups)  # one seed per variant
-            commands, stops, after_wake, other = Summary(), Summary(), Summary(), Summary()
-            wrong: list[str] = []
+            t = VariantTally()
             with tempfile.TemporaryDirectory() as tmp:
                 for row in rows:
                     if args.verbose:
                         print(f"    file {row.wav.name}", flush=True)
-                    trial = evaluator.run(render(row, snr_db, gaits[ups], rng, Path(tmp)))
-                    which = commands if row.intent is not None else \
-                        after_wake if row.condition == "distractor_after_wake" else other
-                    which.add(trial)
-                    if row.intent == "stop":
-                        stops.add(trial)
-                    if trial.fired and trial.fired != [row.intent]:
-                        wrong.append(f"{row.wav.name} ({row.transcript!r}) -> {trial.fired}")
-            m = commands.metrics()
+                    t.add(row, evaluator.run(render(row, snr_db, gaits[ups], rng, Path(tmp))))
+            m = t.commands.metrics()
             p50, p95 = m["latency_ms_p50"], m["latency_ms_p95"]
-            print(f"  {name:12s} {100 * (m['ier'] or 0):5.1f} % ({commands.intent_errors:2d}/"
-                  f"{commands.commands}) {stops.intent_errors:6d}/{stops.commands:<6d} "
-                  f"{after_wake.false_activations:5d}/{after_wake.distractors:<8d} "
-                  f"{other.false_activations:4d}/{other.distractors:<6d} "
+            print(f"  {name:12s} {100 * (m['ier'] or 0):5.1f} % ({t.commands.intent_errors:2d}/"
+                  f"{t.commands.commands}) {t.stops.intent_errors:6d}/{t.stops.commands:<6d} "
+                  f"{t.after_wake.false_activations:5d}/{t.after_wake.distractors:<8d} "
+                  f"{t.other.false_activations:4d}/{t.other.distractors:<6d} "
                   f"{p50 or 0:6.0f} / {p95 or 0:4.0f}", flush=True)
-            for line in wrong:
+            for line in t.wrong:
                 print(f"      fired: {line}")
         fired_alone = motors_alone(evaluator, gaits)
         print(f"  motors alone ({MOTORS_ALONE_S:g} s, {len(gaits) * 3} starts): fired "
