@@ -95,9 +95,10 @@ MIN_UNPROMPTED_P_PARTIAL = 0.05
 # Whisper writes the prompt's "Robot, stop moving." at a mean log p of -0.84 .. -1.10 (inside
 # the stop rule's floor) and p(no speech) 0.29-0.59, its command words at p 0.005-0.016
 # without the prompt: just over MIN_UNPROMPTED_P. Commands said in noise that it was as
-# unsure of and that had as little support put p(no speech) at 0.21 or under. Chosen on the
-# tune voices (docs/speech.md, Measured): their false stops while walking had p(no speech)
-# 0.32 or more, their one such said stop 0.14.
+# unsure of and that had as little support put p(no speech) lower: it heard someone speak.
+# Chosen on the tune voices (docs/speech.md, Measured): their false stops while walking had
+# p(no speech) 0.32 or more, their one such said stop in the eval set 0.14 (the held-out
+# voices' 0.03-0.21, seen before the choice).
 UNSURE_LOGPROB = -0.8
 UNSURE_NO_SPEECH_PROB = 0.25
 MIN_UNPROMPTED_P_UNSURE = 0.03

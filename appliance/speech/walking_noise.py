@@ -21,9 +21,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from appliance.motion.config import load_motion_config
 from appliance.motion.joints import TYPE_OF_JOINT
+from appliance.motion.simulate import simulate
+from appliance.speech.capture import SAMPLE_RATE_HZ
 
-SAMPLE_RATE_HZ = 16000
 TICK_S = 0.01  # the motion process's 100 Hz
 #: Beyond this the tones are left out: below Nyquist (8 kHz) with room, so nothing aliases.
 MAX_TONE_HZ = 7500.0
@@ -33,7 +35,7 @@ MAX_TONE_HZ = 7500.0
 class MotorSound:
     """How a joint's speed becomes sound. Every number is an assumption (module docstring)."""
 
-    gear_ratio: float = 100.0  # harmonic drives of this size are 50:1 to 160:1
+    gear_ratio: float = 100.0  # harmonic drives come in about 30:1 to 160:1
     pole_pairs: int = 4  # motor electrical frequency = pole pairs x shaft revolutions/s
     harmonics: int = 12  # of the electrical frequency, amplitude 1/k
     mesh_teeth: int = 60  # gear-mesh tone = teeth x shaft revolutions/s
@@ -61,9 +63,6 @@ def steady_gait(duration_s: float, speed_ups: int = 0) -> Gait:
 
     The controller and plant model of ``exovoice simulate`` play stand, walk and the speed
     ups; the stretch after the gait has settled is returned, ``duration_s`` long."""
-    from appliance.motion.config import load_motion_config
-    from appliance.motion.simulate import simulate
-
     cfg = load_motion_config(None)
     settle_s = 14.0 + 2.0 * speed_ups  # stand up (5 s), initiation, each ramp of 2 s
     script = [(0.0, "stand"), (6.0, "walk")]
