@@ -42,8 +42,17 @@ def to_mono_16k(samples: np.ndarray, rate_hz: int) -> np.ndarray:
     return np.clip(np.round(x), -32768, 32767).astype(np.int16)
 
 
+#: WAV format tags that Python 3.11's ``wave`` refuses and libsndfile reads: IEEE float,
+#: A-law and mu-law (telephone and dictation devices), WAVE_FORMAT_EXTENSIBLE. Other tags
+#: (ADPCM, GSM, ...) stay refused: no device a therapist would use writes them.
+_LIBSNDFILE_TAGS = frozenset({3, 6, 7, 0xFFFE})
+#: The containers ``_read_with_libsndfile`` takes: WAV in its plain and extensible forms.
+_WAV_CONTAINERS = frozenset({"WAV", "WAVEX"})
+
+
 def read_wav(path: str | Path) -> np.ndarray:
-    """Read a PCM WAV file (8/16/24/32-bit, any rate, any channels) as 16 kHz mono int16."""
+    """Read a WAV file (PCM 8/16/24/32-bit, float, A-law or mu-law, plain or extensible, any
+    rate, any channels) as 16 kHz mono int16."""
     p = Path(path)
     try:
         with wave.open(str(p), "rb") as w:
@@ -55,7 +64,11 @@ def read_wav(path: str | Path) -> np.ndarray:
         raise AudioReadError(f"{p}: file not found") from None
     except IsADirectoryError:
         raise AudioReadError(f"{p}: is a directory") from None
-    except (wave.Error, EOFError, OSError) as exc:
+    except wave.Error as exc:
+        if str(exc) in {f"unknown format: {tag}" for tag in _LIBSNDFILE_TAGS}:
+            return _read_with_libsndfile(p, str(exc))
+        raise AudioReadError(f"{p}: not a readable PCM WAV file ({exc})") from None
+    except (EOFError, OSError) as exc:
         raise AudioReadError(f"{p}: not a readable PCM WAV file ({exc})") from None
     if rate <= 0 or channels <= 0:
         raise AudioReadError(f"{p}: invalid header (rate {rate}, channels {channels})")
@@ -72,6 +85,32 @@ def read_wav(path: str | Path) -> np.ndarray:
         raise AudioReadError(f"{p}: unsupported sample width {width} bytes")
     data = data[: len(data) // channels * channels].reshape(-1, channels)
     return to_mono_16k(data, rate)
+
+
+def _read_with_libsndfile(p: Path, why: str) -> np.ndarray:
+    """A WAV file of the kinds ``wave`` refuses: the extensible header that recorders, DAWs
+    and sox write for 24-bit, float or more than two channels, IEEE float, A-law, mu-law.
+    A therapist records the wearer's takes with whatever device is at hand
+    (``enroll --from-dir``). libsndfile (``soundfile``, installed with pyrnnoise) reads
+    them; ``wave`` stays first, whose refusals of broken files are the tested ones. Float
+    samples are untrusted like every input: NaN or infinity is refused, and values past
+    full scale are clipped there (the clipping check then sees them), never wrapped."""
+    import soundfile
+
+    try:
+        container = soundfile.info(str(p)).format
+        if container in _WAV_CONTAINERS:
+            x, rate = soundfile.read(str(p), dtype="float64", always_2d=True)
+    except (RuntimeError, OSError, ValueError, TypeError) as exc:
+        raise AudioReadError(f"{p}: not a readable WAV file ({why}; {exc})") from None
+    if container not in _WAV_CONTAINERS:
+        raise AudioReadError(f"{p}: not a WAV file ({container})")
+    if rate <= 0 or x.shape[1] <= 0:
+        raise AudioReadError(f"{p}: invalid header (rate {rate}, channels {x.shape[1]})")
+    if not np.isfinite(x).all():
+        raise AudioReadError(f"{p}: samples that are not finite numbers (NaN or infinity)")
+    data = np.clip(np.round(x * 32768.0), -32768, 32767).astype(np.int32)
+    return to_mono_16k(data, int(rate))
 
 
 def write_wav(path: str | Path, samples: np.ndarray, rate_hz: int = SAMPLE_RATE_HZ) -> None:

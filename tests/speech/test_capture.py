@@ -82,3 +82,81 @@ def test_raw_stream_reassembles_frames():
     x = (np.arange(FRAME_SAMPLES * 4) - 300).astype("<i2")
     frames = list(RawStreamSource(_Trickle(x.tobytes())).frames())  # type: ignore[arg-type]
     assert np.array_equal(np.concatenate(frames), x)
+
+
+def _tone_48k_stereo(level: float = 0.25) -> np.ndarray:
+    t = np.arange(48000) / 48000
+    tone = level * np.sin(2 * np.pi * 440 * t)
+    return np.stack([tone, tone], axis=1)
+
+
+@pytest.mark.parametrize(("subtype", "container", "tolerance"), [
+    ("PCM_24", "WAVEX", 2),   # a recorder's 24-bit file: the extensible header
+    ("PCM_16", "WAVEX", 2),   # 16-bit in the extensible header (sox, for more channels)
+    ("FLOAT", "WAV", 2),      # IEEE float, as DAWs and some phones write
+    ("DOUBLE", "WAVEX", 2),
+    ("ULAW", "WAV", 400),     # telephone and dictation devices: 8-bit companded
+    ("ALAW", "WAV", 400),
+])
+def test_wav_kinds_that_the_wave_module_refuses_are_read(tmp_path, subtype, container,
+                                                         tolerance):
+    """Python 3.11's ``wave`` reads only plain PCM; a therapist's recorder writes these."""
+    import soundfile
+
+    x = _tone_48k_stereo()
+    soundfile.write(tmp_path / "plain.wav", x, 48000, subtype="PCM_16", format="WAV")
+    soundfile.write(tmp_path / "other.wav", x, 48000, subtype=subtype, format=container)
+    # what the fallback is for: refused by wave itself
+    with pytest.raises(wave.Error), wave.open(str(tmp_path / "other.wav"), "rb"):
+        pass
+    plain, other = read_wav(tmp_path / "plain.wav"), read_wav(tmp_path / "other.wav")
+    assert other.dtype == np.int16 and len(other) == len(plain)
+    assert abs(len(other) - 16000) <= 2
+    assert np.abs(other.astype(int) - plain.astype(int)).max() <= tolerance
+    assert 7500 < np.abs(other).max() < 8800  # 0.25 of full scale, not rescaled
+
+
+def test_float_samples_past_full_scale_are_clipped_not_wrapped(tmp_path):
+    import soundfile
+
+    soundfile.write(tmp_path / "loud.wav", _tone_48k_stereo(level=3.0), 48000,
+                    subtype="FLOAT")
+    x = read_wav(tmp_path / "loud.wav")
+    assert x.max() == 32767 and x.min() == -32768
+    # a wrapped sample would sit at the opposite rail right next to a full-scale one
+    assert not np.any((x[:-1] == 32767) & (x[1:] < 0))
+
+
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
+def test_float_samples_that_are_no_number_are_refused(tmp_path, bad):
+    import soundfile
+
+    x = _tone_48k_stereo()
+    x[1000, 0] = bad
+    soundfile.write(tmp_path / "nan.wav", x, 48000, subtype="FLOAT")
+    with pytest.raises(AudioReadError, match=r"nan\.wav: samples that are not finite"):
+        read_wav(tmp_path / "nan.wav")
+
+
+def test_a_broken_extensible_or_float_file_is_one_clear_error(tmp_path):
+    import soundfile
+
+    soundfile.write(tmp_path / "x.wav", _tone_48k_stereo(), 48000, subtype="PCM_24",
+                    format="WAVEX")
+    good = (tmp_path / "x.wav").read_bytes()
+    # the header cut inside the extensible fmt chunk, and the fmt chunk's fields zeroed
+    (tmp_path / "cut.wav").write_bytes(good[:44])
+    zeroed = bytearray(good)
+    zeroed[22:40] = bytes(18)
+    (tmp_path / "zeroed.wav").write_bytes(bytes(zeroed))
+    for name in ("cut.wav", "zeroed.wav"):
+        with pytest.raises(AudioReadError, match=name.replace(".", r"\.")):
+            read_wav(tmp_path / name)
+
+
+def test_other_containers_are_not_taken_for_wav(tmp_path):
+    import soundfile
+
+    soundfile.write(tmp_path / "take.wav", _tone_48k_stereo(), 48000, format="FLAC")
+    with pytest.raises(AudioReadError, match=r"take\.wav: not a readable PCM WAV file"):
+        read_wav(tmp_path / "take.wav")

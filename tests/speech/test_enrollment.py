@@ -144,3 +144,31 @@ def test_folder_source_reads_attempts_in_order_and_refuses_bad_manifests(tmp_pat
     (tmp_path / "manifest.csv").unlink()
     with pytest.raises(ManifestError, match="missing"):
         FolderTakes(tmp_path, steps)
+
+
+def test_folder_takes_from_a_recorder_are_read_and_a_corrupt_float_one_refused(tmp_path):
+    """A therapist's recorder writes 24-bit extensible or float WAVs at 48 kHz, which Python's
+    wave module refuses; they are takes like any other. One with a NaN is a manifest error
+    naming its line, not a take."""
+    import soundfile
+
+    steps = enrollment_script(1)
+    speech = _speechlike().astype(np.float64) / 32768.0
+    x48 = np.repeat(speech, 3)  # 48 kHz
+    soundfile.write(tmp_path / "a.wav", x48, 48000, subtype="PCM_24", format="WAVEX")
+    soundfile.write(tmp_path / "b.wav", np.stack([x48, x48], axis=1), 48000, subtype="FLOAT")
+    with (tmp_path / "manifest.csv").open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["wav", "key"])
+        w.writerow(["a.wav", steps[1].key])
+        w.writerow(["b.wav", steps[1].key])
+    src = FolderTakes(tmp_path, steps)
+    for attempt in (1, 2):
+        take = src.record(steps[1], attempt, "")
+        assert take is not None and abs(take.size - speech.size) <= 2
+        n = speech.size - 2
+        assert np.corrcoef(take[:n].astype(float), speech[:n])[0, 1] > 0.95
+    x48[100] = np.nan
+    soundfile.write(tmp_path / "b.wav", x48, 48000, subtype="FLOAT")
+    with pytest.raises(ManifestError, match=r"line 3: .*b\.wav: samples that are not finite"):
+        FolderTakes(tmp_path, steps)

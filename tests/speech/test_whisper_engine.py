@@ -725,6 +725,22 @@ def test_every_shipped_recording_gives_its_intent(whisper_pipeline):
     assert heard == {name: [intent] for name, intent in DEMO_INTENTS.items()}
 
 
+@pytest.mark.parametrize(("subtype", "container"), [("PCM_24", "WAVEX"), ("FLOAT", "WAV")])
+def test_a_recorders_wav_file_is_heard_like_the_plain_one(whisper_pipeline, tmp_path,
+                                                          subtype, container):
+    """A shipped recording as a recorder or a DAW would give it (48 kHz stereo, 24-bit in
+    the extensible header, or float): the file read by libsndfile, the command heard."""
+    import soundfile
+
+    x = read_wav(DEMO_DIR / "06_stop.wav").astype(np.float64) / 32768.0
+    t48 = np.arange(len(x) * 3) / 48000.0
+    x48 = np.interp(t48, np.arange(len(x)) / 16000.0, x)
+    path = tmp_path / "take.wav"
+    soundfile.write(path, np.stack([x48, x48], axis=1), 48000, subtype=subtype,
+                    format=container)
+    assert [e.intent for e in events(whisper_pipeline, read_wav(path)) if e.intent] == ["stop"]
+
+
 def test_the_event_names_the_engine(whisper_pipeline):
     (event,) = [e for e in events(whisper_pipeline, read_wav(DEMO_DIR / "06_stop.wav"))
                 if e.intent]
