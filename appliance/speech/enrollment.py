@@ -263,7 +263,8 @@ class FolderTakes:
         self.folder = folder
         manifest = folder / "manifest.csv"
         try:
-            with manifest.open(newline="", encoding="utf-8") as fh:
+            # utf-8-sig: the byte order mark of a spreadsheet's CSV export is no column name
+            with manifest.open(newline="", encoding="utf-8-sig") as fh:
                 rows = list(csv.DictReader(fh))
         except FileNotFoundError:
             raise ManifestError(f"{manifest} missing\n{MANIFEST_HELP}") from None

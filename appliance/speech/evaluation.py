@@ -64,7 +64,9 @@ class ManifestRow:
 def read_manifest(path: str | Path) -> list[ManifestRow]:
     p = Path(path)
     try:
-        text = p.read_text(encoding="utf-8")
+        # utf-8-sig: a spreadsheet's CSV export starts with a byte order mark, which would
+        # otherwise be part of the first column's name
+        text = p.read_text(encoding="utf-8-sig")
     except (OSError, UnicodeDecodeError) as exc:
         raise ManifestError(f"{p}: cannot read manifest ({exc})") from None
     reader = csv.DictReader(text.splitlines())

@@ -172,3 +172,13 @@ def test_folder_takes_from_a_recorder_are_read_and_a_corrupt_float_one_refused(t
     soundfile.write(tmp_path / "b.wav", x48, 48000, subtype="FLOAT")
     with pytest.raises(ManifestError, match=r"line 3: .*b\.wav: samples that are not finite"):
         FolderTakes(tmp_path, steps)
+
+
+def test_a_spreadsheets_folder_manifest_is_read(tmp_path):
+    """The therapist's manifest saved by a spreadsheet: a byte order mark, CRLF line ends."""
+    steps = enrollment_script(1)
+    write_wav(tmp_path / "a.wav", _speechlike())
+    (tmp_path / "manifest.csv").write_bytes(
+        f"wav,key\r\na.wav,{steps[1].key}\r\n".encode("utf-8-sig"))
+    take = FolderTakes(tmp_path, steps).record(steps[1], 1, "")
+    assert take is not None and take.size == _speechlike().size

@@ -34,6 +34,14 @@ def test_manifest_errors_name_the_line(tmp_path):
         read_manifest(m)
 
 
+def test_a_spreadsheets_manifest_is_read(tmp_path):
+    """A CSV saved by a spreadsheet: a byte order mark before the header, CRLF line ends."""
+    m = tmp_path / "m.csv"
+    m.write_bytes("wav,transcript,intent\r\na.wav,robot stop,Stop\r\n".encode("utf-8-sig"))
+    (row,) = read_manifest(m)
+    assert row.wav == tmp_path / "a.wav" and row.intent == "stop"
+
+
 def _trial(intent, fired, hyp="", latency=None):
     row = ManifestRow(DEMO_DIR / "x.wav", "robot stop" if intent else "hello", intent)
     return TrialResult(row, fired, hyp, latency, 0.1, 1.0)
