@@ -31,8 +31,8 @@ INTENT_LABELS = ("maintain", "stand", "sit", "stop", "walk", "slow_down", "speed
 #: The manifest format, for ``eval-speech --help`` and docs/speech.md.
 MANIFEST_FORMAT = f"""\
 MANIFEST.csv: a CSV file with a header line. Columns (any order; others are ignored):
-  wav           path of a WAV file, relative to the manifest's folder (any rate, 8-32 bit,
-                mono or stereo: it is converted like the microphone's audio)
+  wav           path of a WAV file, relative to the manifest's folder (any rate, 8-32 bit
+                PCM or float, any channels: it is converted like the microphone's audio)
   transcript    the words spoken (for WER; may be empty for non-commands)
   intent        the intent that must fire, or "none" when no command may fire; one of
                 {", ".join(INTENT_LABELS)}
