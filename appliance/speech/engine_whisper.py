@@ -371,10 +371,7 @@ class WhisperRecognizer:
         confidence = math.exp(min(result.avg_logprob, 0.0))
         words = [w if w in self._known else OTHER_TOKEN for w in heard]
         support = self.command_support(result)
-        floor = MIN_UNPROMPTED_P if final else MIN_UNPROMPTED_P_PARTIAL
-        if (result.avg_logprob < UNSURE_LOGPROB
-                and result.no_speech_prob > UNSURE_NO_SPEECH_PROB):
-            floor = max(floor, MIN_UNPROMPTED_P_UNSURE)
+        floor = self._support_floor(result, final)
         if support is not None and support < floor:
             if final:
                 # Nothing, not the wake word alone: a copy of the prompt is no evidence that
@@ -431,6 +428,17 @@ class WhisperRecognizer:
         after = self._said_after_wake(words)
         return after is not None and (" ".join(after) in self._phrases
                                       or bool(set(after) & self._stop_words))
+
+    @staticmethod
+    def _support_floor(result: WhisperResult, final: bool = True) -> float:
+        """The probability the command words need without the prompt (``command_support``)
+        not to be a copy of it: MIN_UNPROMPTED_P, the partial's stricter floor, and more for a
+        text Whisper was unsure of and unsure anyone spoke (MIN_UNPROMPTED_P_UNSURE)."""
+        floor = MIN_UNPROMPTED_P if final else MIN_UNPROMPTED_P_PARTIAL
+        if (result.avg_logprob < UNSURE_LOGPROB
+                and result.no_speech_prob > UNSURE_NO_SPEECH_PROB):
+            floor = max(floor, MIN_UNPROMPTED_P_UNSURE)
+        return floor
 
     def _floor(self, heard: list[str], stop: str | None) -> float:
         """The mean log p a text needs: lower for a stop word after the wake word or in a
@@ -724,7 +732,8 @@ class WhisperRecognizer:
 
     def _likeliest_by_audio(self, result: WhisperResult, words: tuple[Word, ...]
                             ) -> tuple[Word, ...]:
-        """After a said wake word and words that no rule read as a command: the phrase the
+        """After a said wake word and words that no rule read as a command, and that were not
+        copied from the prompt (``_support_floor``): the phrase the
         audio supports best among every intent's nearest by sound, when it is likely and
         clearly likelier than every other intent's (PHRASE_SCORE_*). Not for the first words
         of a command ("Robot, speed."): the join waits for their rest. Like a take of the
@@ -735,6 +744,13 @@ class WhisperRecognizer:
         heard = self._said_after_wake(self._reading(result.text))
         if not heard or " ".join(heard) in self._command_heads or \
                 not self._wake_written(result):
+            return words
+        support = self.command_support(result)
+        if support is not None and support < self._support_floor(result):
+            # Its command words were copied from the prompt (``_words``): no evidence that
+            # "robot" was said either. Of about 900 such texts scored over the eval sets and
+            # the walking benchmark, none gave a command, each at about 100 ms of CPU
+            # (docs/speech.md, Measured).
             return words
         candidates = self._by_sound.nearest_of_each_intent(heard)
         if len(candidates) < 2:
@@ -754,11 +770,9 @@ class WhisperRecognizer:
         if scores[best] < PHRASE_SCORE_MIN_LOGPROB or margin < PHRASE_SCORE_MIN_MARGIN:
             log.info("speech: whisper wrote %r; %s: not clear enough, nothing", result.text, how)
             return words
-        # The text's words count here even where Whisper was unsure of them, but not where
-        # they were copied from the prompt (``command_support``): those were not heard.
-        support = self.command_support(result)
-        said = heard if support is None or support >= MIN_UNPROMPTED_P else []
-        named = self._naming_another(intent, said)
+        # The text's words count here even where Whisper was unsure of them (a copy of the
+        # prompt's was not scored, above).
+        named = self._naming_another(intent, heard)
         if named:
             log.info("speech: whisper wrote %r; %s, but its words %s name another command: "
                      "nothing", result.text, how, ", ".join(repr(w) for w in named))

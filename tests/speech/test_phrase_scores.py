@@ -109,6 +109,19 @@ def test_not_scored_without_a_said_wake_word_and_words_after_it(text, kw):
     assert words != ["robot", "maintain", "speed"]
 
 
+@pytest.mark.parametrize(("word_p", "scored"), [(0.5, True), (0.001, False)])
+def test_a_text_copied_from_the_prompt_is_not_scored(word_p, scored):
+    """The motors' whine written as the prompt's "Robot, stop moving.": its command words
+    have no support without the prompt, so its "Robot" is no evidence of a said wake word
+    either, and nothing is scored (the same text with said words is)."""
+    unprompted = ((" Robot", 0.4), (",", 0.1), (" man", word_p), (" and", word_p),
+                  (" speed", word_p))
+    words, model = _hear("Robot, man and speed.", {"maintain speed": -0.5},
+                         unprompted=unprompted, frames=(30, 3, 10, 10, 10))
+    assert bool(model.scored) == scored
+    assert (words == ["robot", "maintain", "speed"]) == scored
+
+
 def test_each_intents_nearest_phrase_by_sound():
     vocab = CommandVocabulary.from_intents(INTENTS, "robot")
     matcher = PhraseMatcher(dict(vocab.intent_of), Pronunciations(default_dictionary()))
