@@ -10,6 +10,7 @@ exponential backoff, forever, while the caller keeps iterating.
 from __future__ import annotations
 
 import logging
+import math
 import time
 from collections.abc import Callable, Iterator
 from typing import Any
@@ -20,6 +21,13 @@ from appliance.condition_log import ConditionLog
 from appliance.speech.capture import FRAME_SAMPLES, SAMPLE_RATE_HZ, AudioReadError
 
 log = logging.getLogger(__name__)
+#: A device reporting more than this is taken as a bad report, not opened.
+MAX_DEVICE_RATE_HZ = 384_000
+
+
+def _device_block(rate_hz: int) -> int:
+    """Samples per read at the device's rate: 10 ms, as a frame is at 16 kHz."""
+    return max(1, round(FRAME_SAMPLES * rate_hz / SAMPLE_RATE_HZ))
 
 
 def load_sounddevice() -> Any:
@@ -65,14 +73,60 @@ class MicrophoneSource:
         self.max_reopen_attempts = max_reopen_attempts  # None: forever (the device case)
         self.failures = 0
 
-    def _open(self, sd: Any) -> Any:
+    def _open(self, sd: Any) -> tuple[Any, int, int]:
+        """The stream, its rate and its channel count: 16 kHz mono when the device takes it
+        (most USB headsets do), else the device's own rate and up to two channels, which
+        ``_frames_of`` mixes down and resamples. A headset opened by name is opened as the
+        hardware device, without ALSA's converting plug, and some only record at 44.1 or
+        48 kHz, or only in stereo: without this the voice process would retry it forever."""
         device = find_input_device(sd, self.device_name)
+        rate, channels = SAMPLE_RATE_HZ, 1
+        try:
+            sd.check_input_settings(device=device, channels=1, dtype="int16",
+                                    samplerate=SAMPLE_RATE_HZ)
+        except Exception as exc:  # PortAudioError / ValueError: these settings are refused
+            info = sd.query_devices(device, "input")
+            reported = float(info["default_samplerate"])
+            if not (math.isfinite(reported) and 1000 <= reported <= MAX_DEVICE_RATE_HZ):
+                raise LookupError(f"input device reports a sample rate of {reported} Hz, "
+                                  "and refused 16 kHz mono") from None
+            rate = round(reported)
+            channels = max(1, min(int(info["max_input_channels"]), 2))
+            log.info("microphone %s: 16 kHz mono refused (%s); recording at %d Hz, %d "
+                     "channel(s), resampled to 16 kHz mono", self.device_name or "default",
+                     exc, rate, channels)
         stream = sd.InputStream(
-            samplerate=SAMPLE_RATE_HZ, blocksize=FRAME_SAMPLES, device=device, channels=1,
+            samplerate=rate, blocksize=_device_block(rate), device=device, channels=channels,
             dtype="int16",
         )
         stream.start()
-        return stream
+        return stream, rate, channels
+
+    @staticmethod
+    def _frames_of(stream: Any, rate: int, channels: int) -> Iterator[np.ndarray]:
+        """16 kHz mono frames of ``FRAME_SAMPLES`` from the stream, resampled when it runs at
+        another rate (soxr HQ as for files, about 30 ms of delay)."""
+        block = _device_block(rate)
+        if rate == SAMPLE_RATE_HZ and channels == 1:
+            while True:
+                data, overflowed = stream.read(FRAME_SAMPLES)
+                if overflowed:
+                    log.warning("microphone overflow: audio was dropped")
+                yield np.asarray(data, dtype=np.int16).reshape(-1)[:FRAME_SAMPLES]
+        import soxr
+
+        resampler = soxr.ResampleStream(rate, SAMPLE_RATE_HZ, 1, dtype="float32",
+                                        quality="HQ")
+        pending = np.zeros(0, np.float32)
+        while True:
+            data, overflowed = stream.read(block)
+            if overflowed:
+                log.warning("microphone overflow: audio was dropped")
+            x = np.asarray(data, dtype=np.float32).reshape(-1, channels).mean(axis=1)
+            pending = np.concatenate([pending, resampler.resample_chunk(x)])
+            while len(pending) >= FRAME_SAMPLES:
+                frame, pending = pending[:FRAME_SAMPLES], pending[FRAME_SAMPLES:]
+                yield np.clip(np.round(frame), -32768, 32767).astype(np.int16)
 
     def frames(self) -> Iterator[np.ndarray]:
         sd = self._backend if self._backend is not None else load_sounddevice()
@@ -83,16 +137,12 @@ class MicrophoneSource:
         while True:
             stream = None
             try:
-                stream = self._open(sd)
+                stream, rate, channels = self._open(sd)
                 failing.cleared("reopened")
                 log.info("microphone open: %s", self.device_name or "default input")
                 delay_s = self.backoff_initial_s
                 attempts = 0
-                while True:
-                    data, overflowed = stream.read(FRAME_SAMPLES)
-                    if overflowed:
-                        log.warning("microphone overflow: audio was dropped")
-                    yield np.asarray(data, dtype=np.int16).reshape(-1)[:FRAME_SAMPLES]
+                yield from self._frames_of(stream, rate, channels)
             except GeneratorExit:
                 raise
             except Exception as exc:  # PortAudioError, LookupError, device gone

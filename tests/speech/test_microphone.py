@@ -1,6 +1,7 @@
 """The microphone source against a scripted PortAudio backend (no audio hardware here)."""
 
 import numpy as np
+import pytest
 
 from appliance.speech.microphone import MicrophoneSource
 
@@ -20,6 +21,9 @@ class ScriptedSoundDevice:
     def query_devices(self):
         return [{"name": "HDA Intel: built-in", "max_input_channels": 2},
                 {"name": "Jabra EVOLVE 20 USB", "max_input_channels": 1}]
+
+    def check_input_settings(self, **kwargs):
+        pass  # 16 kHz mono is taken
 
     def InputStream(self, **kwargs):
         self.opened += 1
@@ -71,3 +75,72 @@ def test_unknown_device_name_is_logged_and_retried():
                            max_reopen_attempts=3, backoff_max_s=1.0)
     assert list(mic.frames()) == []
     assert sleeps == [0.5, 1.0, 1.0]
+
+
+class StereoOnlyHeadset:
+    """A headset that records only at its own rate in stereo, as PortAudio reports it: 16 kHz mono
+    is refused by ``check_input_settings``. It plays a 440 Hz tone on both channels."""
+
+    def __init__(self, rate: float = 48000.0) -> None:
+        self.rate = rate
+        self.opened: list[dict] = []
+        self.t = 0
+
+    def query_devices(self, device=None, kind=None):
+        info = {"name": "USB PnP Sound Device", "max_input_channels": 2,
+                "default_samplerate": self.rate}
+        return info if kind == "input" else [info]
+
+    def check_input_settings(self, **kwargs):
+        if kwargs.get("samplerate") != self.rate or kwargs.get("channels") != 2:
+            raise PortAudioError("Invalid sample rate [PaErrorCode -9997]")
+
+    def InputStream(self, **kwargs):
+        self.opened.append(kwargs)
+        dev = self
+
+        class Stream:
+            def start(self):
+                pass
+
+            def read(self, n):
+                t = (dev.t + np.arange(n)) / kwargs["samplerate"]
+                dev.t += n
+                tone = np.round(8000 * np.sin(2 * np.pi * 440 * t)).astype(np.int16)
+                return np.stack([tone, tone], axis=1), False
+
+            def close(self):
+                pass
+
+        return Stream()
+
+
+@pytest.mark.parametrize(("rate", "block"), [(48000, 480), (44100, 441)])
+def test_a_headset_that_refuses_16_khz_mono_is_recorded_at_its_rate_and_resampled(
+        caplog, rate, block):
+    caplog.set_level("INFO", logger="appliance.speech.microphone")
+    sd = StereoOnlyHeadset(float(rate))
+    mic = MicrophoneSource("usb", backend=sd, sleep=lambda s: None)
+    frames = []
+    for frame in mic.frames():
+        frames.append(frame)
+        if len(frames) == 100:  # 1 s
+            break
+    assert sd.opened[0]["samplerate"] == rate and sd.opened[0]["channels"] == 2
+    assert sd.opened[0]["blocksize"] == block  # 10 ms
+    assert all(f.dtype == np.int16 and f.shape == (160,) for f in frames)
+    x = np.concatenate(frames[10:]).astype(float)  # past the resampler's start
+    spectrum = np.abs(np.fft.rfft(x))
+    assert abs(np.argmax(spectrum) * 16000 / len(x) - 440) < 3
+    assert 7500 < np.abs(x).max() < 8500  # mixed down, not summed
+    # continuous across frames: no step between the end of one and the start of the next
+    assert np.abs(np.diff(x)).max() < 2 * np.pi * 440 / 16000 * 8000 * 1.1
+    assert "16 kHz mono refused" in caplog.text and f"{rate} Hz, 2 channel(s)" in caplog.text
+
+
+def test_a_device_that_reports_no_usable_rate_is_retried_not_opened():
+    sd = StereoOnlyHeadset(rate=float("nan"))
+    sleeps: list[float] = []
+    mic = MicrophoneSource("usb", backend=sd, sleep=sleeps.append, max_reopen_attempts=2)
+    assert list(mic.frames()) == []
+    assert sd.opened == [] and mic.failures == 3
