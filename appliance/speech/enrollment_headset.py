@@ -26,6 +26,7 @@ from typing import Any
 
 import numpy as np
 
+from appliance.speech.capture import to_mono_16k
 from appliance.speech.enrollment import (
     BACKGROUND_S,
     PAPER_COMMANDS,
@@ -33,6 +34,7 @@ from appliance.speech.enrollment import (
     TakeCheck,
     enrollment_script,
 )
+from appliance.speech.microphone import input_format
 
 log = logging.getLogger(__name__)
 
@@ -154,14 +156,15 @@ class HeadsetTakes:
             self._play("background" if step.kind == "background"
                        else f"say_{prompt_key(step.text)}")
             self._play("beep")
-            frames = int(WINDOW_S[step.kind] * SAMPLE_RATE_HZ)
-            data = self.sd.rec(frames, samplerate=SAMPLE_RATE_HZ, channels=1, dtype="int16",
+            rate, channels = input_format(self.sd, self.device, str(self.device or ""))
+            frames = int(WINDOW_S[step.kind] * rate)
+            data = self.sd.rec(frames, samplerate=rate, channels=channels, dtype="int16",
                                device=self.device)
             self.sd.wait()
         except Exception as exc:  # PortAudioError and friends: the headset went away
             raise HeadsetUnavailable(f"the headset failed during take {step.key} ({exc}); "
                                      "nothing was changed") from None
-        return np.asarray(data, dtype=np.int16).reshape(-1)
+        return to_mono_16k(np.asarray(data, dtype=np.int16).reshape(-1, channels), rate)
 
     def finish(self) -> None:
         try:

@@ -52,6 +52,30 @@ def find_input_device(sd: Any, name: str) -> int | None:
     raise LookupError(f"no input device named like {name!r}")
 
 
+def input_format(sd: Any, device: int | str | None, name: str = "") -> tuple[int, int]:
+    """(rate, channels) to record ``device`` with: 16 kHz mono when it takes that (most USB
+    headsets do), else its own rate and up to two channels, for the caller to mix down and
+    resample. A headset opened by name is opened as the hardware device, without ALSA's
+    converting plug, and some only record at 44.1 or 48 kHz, or only in stereo: without this
+    the voice process would retry it forever and enrollment would fail at the first take.
+    The device's own report is untrusted: a rate that is no plausible number is refused."""
+    try:
+        sd.check_input_settings(device=device, channels=1, dtype="int16",
+                                samplerate=SAMPLE_RATE_HZ)
+        return SAMPLE_RATE_HZ, 1
+    except Exception as exc:  # PortAudioError / ValueError: these settings are refused
+        info = sd.query_devices(device, "input")
+        reported = float(info["default_samplerate"])
+        if not (math.isfinite(reported) and 1000 <= reported <= MAX_DEVICE_RATE_HZ):
+            raise LookupError(f"input device reports a sample rate of {reported} Hz, "
+                              "and refused 16 kHz mono") from None
+        rate, channels = round(reported), max(1, min(int(info["max_input_channels"]), 2))
+        log.info("microphone %s: 16 kHz mono refused (%s); recording at %d Hz, %d "
+                 "channel(s), resampled to 16 kHz mono", name or "default", exc, rate,
+                 channels)
+        return rate, channels
+
+
 class MicrophoneSource:
     """Frames from a PortAudio input device, reopened with backoff when it fails."""
 
@@ -74,27 +98,10 @@ class MicrophoneSource:
         self.failures = 0
 
     def _open(self, sd: Any) -> tuple[Any, int, int]:
-        """The stream, its rate and its channel count: 16 kHz mono when the device takes it
-        (most USB headsets do), else the device's own rate and up to two channels, which
-        ``_frames_of`` mixes down and resamples. A headset opened by name is opened as the
-        hardware device, without ALSA's converting plug, and some only record at 44.1 or
-        48 kHz, or only in stereo: without this the voice process would retry it forever."""
+        """The stream, its rate and its channel count (``input_format``), which
+        ``_frames_of`` mixes down and resamples."""
         device = find_input_device(sd, self.device_name)
-        rate, channels = SAMPLE_RATE_HZ, 1
-        try:
-            sd.check_input_settings(device=device, channels=1, dtype="int16",
-                                    samplerate=SAMPLE_RATE_HZ)
-        except Exception as exc:  # PortAudioError / ValueError: these settings are refused
-            info = sd.query_devices(device, "input")
-            reported = float(info["default_samplerate"])
-            if not (math.isfinite(reported) and 1000 <= reported <= MAX_DEVICE_RATE_HZ):
-                raise LookupError(f"input device reports a sample rate of {reported} Hz, "
-                                  "and refused 16 kHz mono") from None
-            rate = round(reported)
-            channels = max(1, min(int(info["max_input_channels"]), 2))
-            log.info("microphone %s: 16 kHz mono refused (%s); recording at %d Hz, %d "
-                     "channel(s), resampled to 16 kHz mono", self.device_name or "default",
-                     exc, rate, channels)
+        rate, channels = input_format(sd, device, self.device_name)
         stream = sd.InputStream(
             samplerate=rate, blocksize=_device_block(rate), device=device, channels=channels,
             dtype="int16",

@@ -60,6 +60,39 @@ class FakeSoundDevice:
     def wait(self):
         pass
 
+    def check_input_settings(self, **kwargs):
+        pass  # 16 kHz mono is taken
+
+
+class StereoOnlyFakeSoundDevice(FakeSoundDevice):
+    """A headset that records only at 48 kHz in stereo: 16 kHz mono is refused."""
+
+    def check_input_settings(self, **kwargs):
+        raise OSError("Invalid sample rate [PaErrorCode -9997]")
+
+    def query_devices(self, device=None, kind=None):
+        return {"name": "USB PnP", "max_input_channels": 2, "default_samplerate": 48000.0}
+
+    def rec(self, frames, samplerate, channels, dtype, device=None):
+        assert samplerate == 48000 and channels == 2 and dtype == "int16"
+        x = self.takes.pop(0) if self.takes else np.zeros(frames // 3, np.int16)
+        up = np.interp(np.arange(frames) / 3.0, np.arange(len(x)), x.astype(float))
+        return np.round(np.stack([up, up], axis=1)).astype(np.int16)
+
+
+def test_a_take_from_a_headset_that_refuses_16_khz_mono_is_resampled(espeak):
+    steps = enrollment_script(1)[:2]
+    background = np.random.default_rng(0).normal(0, 20, 160000).astype(np.int16)
+    speech = espeak("robot, keep moving", "en-us+m5")
+    sd = StereoOnlyFakeSoundDevice([background, speech])
+    session = run_session(steps, HeadsetTakes(EnrollmentPrompts.load(ENROLL_DIR), sd, None),
+                          [])
+    assert [t.key for t in session.takes] == [steps[1].key] and not session.refused
+    take = session.takes[0].samples
+    assert take.dtype == np.int16 and len(take) == int(3.5 * 16000)
+    n = min(len(speech), len(take)) - 2
+    assert np.corrcoef(take[:n].astype(float), speech[:n].astype(float))[0, 1] > 0.95
+
 
 def test_headset_session_prompts_beeps_records_and_reprompts(espeak):
     steps = enrollment_script(1)[:3]
