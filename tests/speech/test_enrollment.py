@@ -119,15 +119,20 @@ def test_a_take_that_never_passes_is_missing_not_learnt():
     assert session.attempts == 1 + 2 * 2
 
 
+def _two_attempts_manifest(folder, key: str) -> None:
+    """manifest.csv naming a.wav and b.wav as the first and second attempts of ``key``."""
+    with (folder / "manifest.csv").open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["wav", "key"])
+        w.writerow(["a.wav", key])
+        w.writerow(["b.wav", key])
+
+
 def test_folder_source_reads_attempts_in_order_and_refuses_bad_manifests(tmp_path):
     steps = enrollment_script(1)
     write_wav(tmp_path / "a.wav", np.zeros(8000, np.int16))
     write_wav(tmp_path / "b.wav", _speechlike())
-    with (tmp_path / "manifest.csv").open("w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(["wav", "key"])
-        w.writerow(["a.wav", steps[1].key])
-        w.writerow(["b.wav", steps[1].key])
+    _two_attempts_manifest(tmp_path, steps[1].key)
     src = FolderTakes(tmp_path, steps)
     assert src.record(steps[1], 1, "").size == 8000
     assert src.record(steps[1], 2, "too quiet").size == _speechlike().size
@@ -157,11 +162,7 @@ def test_folder_takes_from_a_recorder_are_read_and_a_corrupt_float_one_refused(t
     x48 = np.repeat(speech, 3)  # 48 kHz
     soundfile.write(tmp_path / "a.wav", x48, 48000, subtype="PCM_24", format="WAVEX")
     soundfile.write(tmp_path / "b.wav", np.stack([x48, x48], axis=1), 48000, subtype="FLOAT")
-    with (tmp_path / "manifest.csv").open("w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(["wav", "key"])
-        w.writerow(["a.wav", steps[1].key])
-        w.writerow(["b.wav", steps[1].key])
+    _two_attempts_manifest(tmp_path, steps[1].key)
     src = FolderTakes(tmp_path, steps)
     for attempt in (1, 2):
         take = src.record(steps[1], attempt, "")
