@@ -7,6 +7,7 @@ Files in other formats are converted here (soxr), never downstream.
 
 from __future__ import annotations
 
+import struct
 import sys
 import wave
 from collections.abc import Iterator
@@ -68,16 +69,20 @@ def read_wav(path: str | Path) -> np.ndarray:
         if str(exc) in {f"unknown format: {tag}" for tag in _LIBSNDFILE_TAGS}:
             return _read_with_libsndfile(p, str(exc))
         raise AudioReadError(f"{p}: not a readable PCM WAV file ({exc})") from None
-    except (EOFError, OSError) as exc:
-        raise AudioReadError(f"{p}: not a readable PCM WAV file ({exc})") from None
+    except (EOFError, OSError, RuntimeError, ValueError, struct.error) as exc:
+        # RuntimeError: wave's chunk reader on a chunk size past the file's end; the others
+        # for headers cut or out of range (found by mutating files, tests/speech/test_capture)
+        raise AudioReadError(f"{p}: not a readable PCM WAV file "
+                             f"({exc or type(exc).__name__})") from None
     if rate <= 0 or channels <= 0:
         raise AudioReadError(f"{p}: invalid header (rate {rate}, channels {channels})")
+    raw = raw[: len(raw) // max(width, 1) * max(width, 1)]  # a file cut inside a sample
     if width == 1:
         data = (np.frombuffer(raw, np.uint8).astype(np.int32) - 128) * 256
     elif width == 2:
         data = np.frombuffer(raw, "<i2").astype(np.int32)
     elif width == 3:
-        b = np.frombuffer(raw[: len(raw) // 3 * 3], np.uint8).reshape(-1, 3).astype(np.int32)
+        b = np.frombuffer(raw, np.uint8).reshape(-1, 3).astype(np.int32)
         data = ((b[:, 0] << 8) | (b[:, 1] << 16) | (b[:, 2] << 24)) >> 16
     elif width == 4:
         data = np.frombuffer(raw, "<i4").astype(np.int64) >> 16
@@ -109,7 +114,7 @@ def _read_with_libsndfile(p: Path, why: str) -> np.ndarray:
         raise AudioReadError(f"{p}: invalid header (rate {rate}, channels {x.shape[1]})")
     if not np.isfinite(x).all():
         raise AudioReadError(f"{p}: samples that are not finite numbers (NaN or infinity)")
-    data = np.clip(np.round(x * 32768.0), -32768, 32767).astype(np.int32)
+    data = np.round(np.clip(x, -1.0, 32767 / 32768) * 32768.0).astype(np.int32)
     return to_mono_16k(data, int(rate))
 
 

@@ -1,4 +1,5 @@
 import io
+import warnings
 import wave
 
 import numpy as np
@@ -160,3 +161,76 @@ def test_other_containers_are_not_taken_for_wav(tmp_path):
     soundfile.write(tmp_path / "take.wav", _tone_48k_stereo(), 48000, format="FLAC")
     with pytest.raises(AudioReadError, match=r"take\.wav: not a readable PCM WAV file"):
         read_wav(tmp_path / "take.wav")
+
+
+def _wav_bytes(samples: np.ndarray, rate: int = 16000) -> bytes:
+    buf = io.BytesIO()
+    with wave.open(buf, "wb") as w:
+        w.setnchannels(1)
+        w.setsampwidth(2)
+        w.setframerate(rate)
+        w.writeframes(samples.astype("<i2").tobytes())
+    return buf.getvalue()
+
+
+def test_a_chunk_that_claims_more_than_the_file_is_one_clear_error(tmp_path):
+    """wave raises a bare RuntimeError when a chunk before the data claims more bytes than
+    the file has: that was a traceback, not a refusal."""
+    good = _wav_bytes(np.zeros(1600, np.int16))
+    fmt_end = 12 + 8 + 16  # RIFF header, then the fmt chunk
+    bogus = good[:fmt_end] + b"LIST" + (10**6).to_bytes(4, "little") + b"INFO"
+    (tmp_path / "list.wav").write_bytes(bogus)
+    with pytest.raises(AudioReadError, match=r"list\.wav: not a readable PCM WAV file"):
+        read_wav(tmp_path / "list.wav")
+
+
+def test_a_file_cut_inside_a_sample_keeps_the_whole_samples(tmp_path):
+    x = (np.arange(1600) - 800).astype(np.int16)
+    (tmp_path / "cut.wav").write_bytes(_wav_bytes(x)[:-1])  # half of the last sample
+    assert np.array_equal(read_wav(tmp_path / "cut.wav"), x[:-1])
+
+
+def test_float_samples_far_past_full_scale_are_clipped_quietly(tmp_path):
+    import soundfile
+
+    x = np.full((4800, 1), 1e306)
+    x[2400:] = -1e306  # a 10 Hz square wave far past full scale, which resampling keeps
+    soundfile.write(tmp_path / "huge.wav", x, 48000, subtype="DOUBLE")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no overflow on the way
+        y = read_wav(tmp_path / "huge.wav")
+    assert y.dtype == np.int16 and np.abs(y.astype(int)).max() >= 32000
+
+
+def test_mutated_wav_files_are_read_or_refused_never_a_crash(tmp_path):
+    """Every input is untrusted: byte flips and cuts in the headers of each kind read_wav
+    takes give int16 samples or an AudioReadError, nothing else (the same harness found the
+    three cases above)."""
+    import random
+
+    import soundfile
+
+    t = np.arange(2400) / 48000
+    tone = np.stack([0.25 * np.sin(2 * np.pi * 440 * t)] * 2, axis=1)
+    seeds = []
+    for subtype, container in (("PCM_16", "WAV"), ("PCM_U8", "WAV"), ("PCM_24", "WAVEX"),
+                               ("FLOAT", "WAV"), ("ULAW", "WAV"), ("DOUBLE", "WAVEX")):
+        soundfile.write(tmp_path / "seed.wav", tone, 48000, subtype=subtype, format=container)
+        seeds.append((tmp_path / "seed.wav").read_bytes())
+    rng = random.Random(7)
+    read = refused = 0
+    for _ in range(600):
+        b = bytearray(rng.choice(seeds))
+        for _ in range(rng.randint(1, 6)):
+            b[rng.randrange(0, 80 if rng.random() < 0.8 else len(b))] = rng.randrange(256)
+        if rng.random() < 0.2:
+            b = b[: rng.randrange(len(b))]
+        (tmp_path / "m.wav").write_bytes(bytes(b))
+        try:
+            y = read_wav(tmp_path / "m.wav")
+        except AudioReadError:
+            refused += 1
+        else:
+            assert y.dtype == np.int16 and y.ndim == 1
+            read += 1
+    assert read > 50 and refused > 50  # both kinds of outcome were exercised
