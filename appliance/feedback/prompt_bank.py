@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import struct
 import wave
 from dataclasses import dataclass
 from pathlib import Path
@@ -47,11 +48,14 @@ def _read_pcm16(path: Path) -> tuple[np.ndarray, int]:
             if w.getnchannels() != 1 or w.getsampwidth() != 2:
                 raise PromptError(f"{path}: must be mono 16-bit PCM")
             rate = w.getframerate()
-            data = np.frombuffer(w.readframes(w.getnframes()), "<i2").astype(np.int16)
+            raw = w.readframes(w.getnframes())
+            data = np.frombuffer(raw[: len(raw) // 2 * 2], "<i2").astype(np.int16)
     except FileNotFoundError:
         raise PromptError(f"{path}: prompt file missing (run `make prompts`)") from None
-    except (wave.Error, EOFError, OSError) as exc:
-        raise PromptError(f"{path}: not a readable WAV file ({exc})") from None
+    except (wave.Error, EOFError, OSError, RuntimeError, ValueError, struct.error) as exc:
+        # RuntimeError: wave's chunk reader on a chunk that claims more than the file has
+        raise PromptError(f"{path}: not a readable WAV file "
+                          f"({exc or type(exc).__name__})") from None
     return data, rate
 
 

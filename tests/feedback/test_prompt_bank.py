@@ -82,6 +82,22 @@ def test_not_a_wav_with_a_matching_checksum_is_refused(lang, tmp_path: Path) -> 
         load_prompt_bank(lang, d)
 
 
+def test_a_wav_whose_chunk_claims_more_than_the_file_is_refused(lang, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    """wave raises a bare RuntimeError on such a chunk: a PromptError at start, not a
+    traceback."""
+    import hashlib
+
+    d = _copy(tmp_path)
+    f = d / "en" / "accepted_sit.wav"
+    head = f.read_bytes()[:36]  # RIFF header and the fmt chunk
+    f.write_bytes(head + b"LIST" + (10**6).to_bytes(4, "little") + b"INFO")
+    manifest = json.loads((d / "en" / "manifest.json").read_text())
+    manifest["prompts"]["accepted.sit"]["sha256"] = hashlib.sha256(f.read_bytes()).hexdigest()
+    (d / "en" / "manifest.json").write_text(json.dumps(manifest))
+    with pytest.raises(PromptError, match=r"accepted_sit\.wav: not a readable WAV"):
+        load_prompt_bank(lang, d)
+
+
 def test_prompts_out_of_date_with_the_phrase_list(lang, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
     d = _copy(tmp_path)
     manifest = json.loads((d / "en" / "manifest.json").read_text())
