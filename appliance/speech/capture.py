@@ -110,12 +110,11 @@ def _read_with_libsndfile(p: Path, why: str) -> np.ndarray:
         raise AudioReadError(f"{p}: not a readable WAV file ({why}; {exc})") from None
     if container not in _WAV_CONTAINERS:
         raise AudioReadError(f"{p}: not a WAV file ({container})")
-    if rate <= 0 or x.shape[1] <= 0:
-        raise AudioReadError(f"{p}: invalid header (rate {rate}, channels {x.shape[1]})")
+    # (libsndfile itself refuses a header of no channels or no rate)
     if not np.isfinite(x).all():
         raise AudioReadError(f"{p}: samples that are not finite numbers (NaN or infinity)")
     data = np.round(np.clip(x, -1.0, 32767 / 32768) * 32768.0).astype(np.int32)
-    return to_mono_16k(data, int(rate))
+    return to_mono_16k(data, rate)
 
 
 def write_wav(path: str | Path, samples: np.ndarray, rate_hz: int = SAMPLE_RATE_HZ) -> None:

@@ -114,21 +114,20 @@ class MicrophoneSource:
         """16 kHz mono frames of ``FRAME_SAMPLES`` from the stream, resampled when it runs at
         another rate (soxr HQ as for files, about 30 ms of delay)."""
         block = _device_block(rate)
-        if rate == SAMPLE_RATE_HZ and channels == 1:
-            while True:
-                data, overflowed = stream.read(FRAME_SAMPLES)
-                if overflowed:
-                    log.warning("microphone overflow: audio was dropped")
-                yield np.asarray(data, dtype=np.int16).reshape(-1)[:FRAME_SAMPLES]
-        import soxr
+        resampler = None
+        if rate != SAMPLE_RATE_HZ or channels != 1:
+            import soxr
 
-        resampler = soxr.ResampleStream(rate, SAMPLE_RATE_HZ, 1, dtype="float32",
-                                        quality="HQ")
+            resampler = soxr.ResampleStream(rate, SAMPLE_RATE_HZ, 1, dtype="float32",
+                                            quality="HQ")
         pending = np.zeros(0, np.float32)
         while True:
             data, overflowed = stream.read(block)
             if overflowed:
                 log.warning("microphone overflow: audio was dropped")
+            if resampler is None:  # the device's own 16 kHz mono: as read
+                yield np.asarray(data, dtype=np.int16).reshape(-1)[:FRAME_SAMPLES]
+                continue
             x = np.asarray(data, dtype=np.float32).reshape(-1, channels).mean(axis=1)
             pending = np.concatenate([pending, resampler.resample_chunk(x)])
             while len(pending) >= FRAME_SAMPLES:
