@@ -86,7 +86,7 @@ def session_seconds(takes: int, prompts_dir: Path | None) -> float:
 
 def score(pipeline: SpeechPipeline, rows: list) -> dict:
     ev = FileEvaluator(pipeline)
-    total, per_cond, _ = evaluate(rows, ev.run)
+    total, per_cond, trials = evaluate(rows, ev.run)
 
     def ier(conds: list[str]) -> str:
         errs = sum(per_cond[c].intent_errors for c in conds if c in per_cond)
@@ -101,7 +101,10 @@ def score(pipeline: SpeechPipeline, rows: list) -> dict:
     return {"clean": ier(["clean"]), "fan5": ier(["fan_5dB"]),
             "all": f"{100 * (m['ier'] or 0):.1f} %", "fa_no_wake": fa(NO_WAKE),
             "fa_near_miss": fa(NEAR_MISS), "ier_all": m["ier"],
-            "fa_nonspeech": fa("distractor_nonspeech")}
+            "fa_nonspeech": fa("distractor_nonspeech"),
+            "errors": [f"{t.row.wav}: expected {t.row.intent or 'none'}, fired {t.fired}, "
+                       f"heard {t.hypothesis!r}" for t in trials
+                       if (t.false_activation if t.row.intent is None else t.intent_error)]}
 
 
 def rss_mb(wearer: str, profiles_dir: Path, wav: Path, engine: str) -> float:
@@ -133,6 +136,8 @@ def main() -> int:
                     help="comma-separated, of: " + ", ".join(ENGINES))
     ap.add_argument("--voices", default="", help="comma-separated voice labels (default all)")
     ap.add_argument("--json", type=Path, default=None, help="write the results here too")
+    ap.add_argument("--errors", action="store_true",
+                    help="list each engine's wrong files (as eval-speech --errors)")
     args = ap.parse_args()
     print(describe_machine())
     engines = [e for e in args.engines.split(",") if e]
@@ -210,6 +215,11 @@ def main() -> int:
                 r = res[name]
                 print(f"  {name:14s} {r['clean']:>14s} {r['fan5']:>14s} {r['all']:>8s} "
                       f"{r['fa_no_wake']:>10s} {r['fa_near_miss']:>14s}")
+            if args.errors:
+                for name in engines:
+                    print(f"  {name} wrong files:")
+                    for line in res[name]["errors"]:
+                        print(f"    {line}")
             sys.stdout.flush()
         if results:
             wav = Path(voice_rows[0].wav)

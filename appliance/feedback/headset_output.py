@@ -46,6 +46,35 @@ def find_output_device(sd: Any, name: str) -> int | None:
     raise LookupError(f"no output channel on a device named like {name!r}")
 
 
+class DeviceRateFill:
+    """The output callback for a headset that plays only at its own rate or in stereo: pulls
+    the player in 10 ms blocks at the prompts' rate, resamples them (soxr HQ, a few ms of
+    delay) and hands the device its rate on every channel. The player keeps counting its own
+    samples, so its echo tail stays right in device time."""
+
+    def __init__(self, player: PromptPlayer, rate_hz: int, channels: int) -> None:
+        import soxr
+
+        self.player = player
+        self.channels = channels
+        self._resampler = soxr.ResampleStream(player.rate_hz, rate_hz, 1, dtype="float32",
+                                              quality="HQ")
+        self._block = np.zeros(round(BLOCK_S * player.rate_hz), dtype=np.int16)
+        self._pending = np.zeros(0, dtype=np.float32)
+
+    def __call__(self, outdata: np.ndarray, frames: int, _time: Any, _status: Any) -> None:
+        while len(self._pending) < frames:
+            self.player.fill(self._block)
+            chunk = self._resampler.resample_chunk(self._block.astype(np.float32))
+            self._pending = np.concatenate([self._pending, chunk])
+        out, self._pending = self._pending[:frames], self._pending[frames:]
+        samples = np.clip(np.rint(out), -32768, 32767).astype(np.int16)
+        if outdata.ndim == 2:
+            outdata[:] = samples[:, None]
+        else:
+            outdata[:] = samples
+
+
 class SoundDeviceOutput:
     """Keeps a callback OutputStream open on the headset, feeding it from ``player``."""
 
@@ -77,10 +106,17 @@ class SoundDeviceOutput:
             from appliance.speech.microphone import load_sounddevice
 
             sd = load_sounddevice()
+        from appliance.speech.microphone import device_format
+
         device = find_output_device(sd, self.device_name)
-        stream = sd.OutputStream(samplerate=self.player.rate_hz, channels=1, dtype="int16",
-                                 blocksize=round(BLOCK_S * self.player.rate_hz),
-                                 latency="low", device=device, callback=self._callback)
+        rate, channels = device_format(sd, device, self.device_name, "output",
+                                       self.player.rate_hz)
+        callback: Any = self._callback
+        if (rate, channels) != (self.player.rate_hz, 1):
+            callback = DeviceRateFill(self.player, rate, channels)
+        stream = sd.OutputStream(samplerate=rate, channels=channels, dtype="int16",
+                                 blocksize=round(BLOCK_S * rate), latency="low",
+                                 device=device, callback=callback)
         stream.start()
         return stream
 

@@ -43,6 +43,18 @@ def to_mono_16k(samples: np.ndarray, rate_hz: int) -> np.ndarray:
     return np.clip(np.round(x), -32768, 32767).astype(np.int16)
 
 
+def from_16k(samples: np.ndarray, rate_hz: int, channels: int) -> np.ndarray:
+    """16 kHz mono int16 resampled to ``rate_hz`` and copied to ``channels``: (n, channels)
+    int16, for a headset that plays only at its own rate or only in stereo."""
+    import soxr
+
+    x = samples.astype(np.float32).reshape(-1)
+    if rate_hz != SAMPLE_RATE_HZ:
+        x = soxr.resample(x, SAMPLE_RATE_HZ, rate_hz, quality="HQ")
+    out = np.clip(np.round(x), -32768, 32767).astype(np.int16)
+    return np.repeat(out[:, None], channels, axis=1)
+
+
 #: WAV format tags that Python 3.11's ``wave`` refuses and libsndfile reads: IEEE float,
 #: A-law and mu-law (telephone and dictation devices), WAVE_FORMAT_EXTENSIBLE. Other tags
 #: (ADPCM, GSM, ...) stay refused: no device a therapist would use writes them.

@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from appliance.speech.capture import to_mono_16k
+from appliance.speech.capture import from_16k, to_mono_16k
 from appliance.speech.enrollment import (
     BACKGROUND_S,
     PAPER_COMMANDS,
@@ -34,7 +34,7 @@ from appliance.speech.enrollment import (
     TakeCheck,
     enrollment_script,
 )
-from appliance.speech.microphone import input_format
+from appliance.speech.microphone import device_format
 
 log = logging.getLogger(__name__)
 
@@ -140,8 +140,11 @@ class HeadsetTakes:
         return cls(prompts, sounddevice, name or None)
 
     def _play(self, key: str) -> None:
-        self.sd.play(self.prompts.sounds[key].astype(np.float32) / 32768.0, SAMPLE_RATE_HZ,
-                     device=self.device)
+        rate, channels = device_format(self.sd, self.device, str(self.device or ""), "output")
+        sound = self.prompts.sounds[key]
+        if (rate, channels) != (SAMPLE_RATE_HZ, 1):
+            sound = from_16k(sound, rate, channels)
+        self.sd.play(sound.astype(np.float32) / 32768.0, rate, device=self.device)
         self.sd.wait()
 
     def record(self, step: Step, attempt: int, reason: str) -> np.ndarray | None:
@@ -156,7 +159,7 @@ class HeadsetTakes:
             self._play("background" if step.kind == "background"
                        else f"say_{prompt_key(step.text)}")
             self._play("beep")
-            rate, channels = input_format(self.sd, self.device, str(self.device or ""))
+            rate, channels = device_format(self.sd, self.device, str(self.device or ""))
             frames = int(WINDOW_S[step.kind] * rate)
             data = self.sd.rec(frames, samplerate=rate, channels=channels, dtype="int16",
                                device=self.device)

@@ -52,27 +52,34 @@ def find_input_device(sd: Any, name: str) -> int | None:
     raise LookupError(f"no input device named like {name!r}")
 
 
-def input_format(sd: Any, device: int | str | None, name: str = "") -> tuple[int, int]:
-    """(rate, channels) to record ``device`` with: 16 kHz mono when it takes that (most USB
-    headsets do), else its own rate and up to two channels, for the caller to mix down and
-    resample. A headset opened by name is opened as the hardware device, without ALSA's
-    converting plug, and some only record at 44.1 or 48 kHz, or only in stereo: without this
-    the voice process would retry it forever and enrollment would fail at the first take.
+def device_format(sd: Any, device: int | str | None, name: str = "", kind: str = "input",
+                  rate_hz: int = SAMPLE_RATE_HZ) -> tuple[int, int]:
+    """(rate, channels) to open ``device`` with in the direction ``kind`` ("input" or
+    "output"): ``rate_hz`` (16 kHz, the pipeline's and the prompts' rate) mono when it takes
+    that (most USB headsets do), else its own rate and
+    up to two channels, for the caller to mix and resample. A headset opened by name is
+    opened as the hardware device, without ALSA's converting plug, and some only record or
+    play at 44.1 or 48 kHz, or only in stereo: without this the voice process would retry the
+    microphone forever, play no feedback, and enrollment would fail at its first prompt.
     The device's own report is untrusted: a rate that is no plausible number is refused."""
+    if kind not in ("input", "output"):
+        raise ValueError(f"kind must be 'input' or 'output', not {kind!r}")
+    check = sd.check_input_settings if kind == "input" else sd.check_output_settings
     try:
-        sd.check_input_settings(device=device, channels=1, dtype="int16",
-                                samplerate=SAMPLE_RATE_HZ)
-        return SAMPLE_RATE_HZ, 1
+        check(device=device, channels=1, dtype="int16", samplerate=rate_hz)
+        return rate_hz, 1
     except Exception as exc:  # PortAudioError / ValueError: these settings are refused
-        info = sd.query_devices(device, "input")
+        info = sd.query_devices(device, kind)
         reported = float(info["default_samplerate"])
         if not (math.isfinite(reported) and 1000 <= reported <= MAX_DEVICE_RATE_HZ):
-            raise LookupError(f"input device reports a sample rate of {reported} Hz, "
-                              "and refused 16 kHz mono") from None
-        rate, channels = round(reported), max(1, min(int(info["max_input_channels"]), 2))
-        log.info("microphone %s: 16 kHz mono refused (%s); recording at %d Hz, %d "
-                 "channel(s), resampled to 16 kHz mono", name or "default", exc, rate,
-                 channels)
+            raise LookupError(f"{kind} device reports a sample rate of {reported} Hz, "
+                              f"and refused {rate_hz} Hz mono") from None
+        rate = round(reported)
+        channels = max(1, min(int(info[f"max_{kind}_channels"]), 2))
+        log.info("%s %s: %d Hz mono refused (%s); %s at %d Hz, %d channel(s), resampled "
+                 "%s %d Hz mono", "microphone" if kind == "input" else "headset output",
+                 name or "default", rate_hz, exc, "recording" if kind == "input" else "playing",
+                 rate, channels, "to" if kind == "input" else "from", rate_hz)
         return rate, channels
 
 
@@ -98,10 +105,10 @@ class MicrophoneSource:
         self.failures = 0
 
     def _open(self, sd: Any) -> tuple[Any, int, int]:
-        """The stream, its rate and its channel count (``input_format``), which
+        """The stream, its rate and its channel count (``device_format``), which
         ``_frames_of`` mixes down and resamples."""
         device = find_input_device(sd, self.device_name)
-        rate, channels = input_format(sd, device, self.device_name)
+        rate, channels = device_format(sd, device, self.device_name)
         stream = sd.InputStream(
             samplerate=rate, blocksize=_device_block(rate), device=device, channels=channels,
             dtype="int16",

@@ -19,10 +19,12 @@ from appliance.feedback.prompt_list import load_prompt_list
 class FakeStream:
     """Calls the callback like PortAudio does, from its own thread, every 10 ms."""
 
-    def __init__(self, callback: Any, blocksize: int, **_: Any) -> None:
+    def __init__(self, callback: Any, blocksize: int, channels: int = 1, **kwargs: Any
+                 ) -> None:
         import threading
 
-        self.callback, self.blocksize = callback, blocksize
+        self.callback, self.blocksize, self.channels = callback, blocksize, channels
+        self.samplerate = kwargs.get("samplerate")
         self.active = True
         self.pulled: list[np.ndarray] = []
         self._thread = threading.Thread(target=self._run, daemon=True)
@@ -32,9 +34,9 @@ class FakeStream:
 
     def _run(self) -> None:
         while self.active:
-            out = np.empty((self.blocksize, 1), dtype=np.int16)
+            out = np.empty((self.blocksize, self.channels), dtype=np.int16)
             self.callback(out, self.blocksize, None, None)
-            self.pulled.append(out[:, 0].copy())
+            self.pulled.append(out.copy() if self.channels > 1 else out[:, 0].copy())
             time.sleep(0.01)
 
     def close(self) -> None:
@@ -47,8 +49,16 @@ class FakeSd:
         self.default = type("D", (), {"device": (0, default_out)})()
         self.streams: list[FakeStream] = []
 
-    def query_devices(self) -> list[dict]:
-        return self.devices
+    def query_devices(self, device: int | None = None, kind: str | None = None) -> Any:
+        if kind is None:
+            return self.devices
+        return self.devices[self.default.device[1] if device is None else device]
+
+    def check_output_settings(self, device: int | None = None, samplerate: float = 0,
+                              channels: int = 1, **_: Any) -> None:
+        info = self.query_devices(device, "output")
+        if info.get("only", (samplerate, channels)) != (samplerate, channels):
+            raise OSError("Invalid sample rate [PaErrorCode -9997]")
 
     def OutputStream(self, **kwargs: Any) -> FakeStream:
         stream = FakeStream(**kwargs)
@@ -58,6 +68,10 @@ class FakeSd:
 
 HEADSET = {"name": "Logitech USB Headset H600", "max_input_channels": 1,
            "max_output_channels": 2}
+#: A headset opened by name as its hardware device, without ALSA's converting plug: it plays
+#: only at 48 kHz in stereo.
+STEREO_48K = {"name": "USB Audio Device", "max_input_channels": 1, "max_output_channels": 2,
+              "default_samplerate": 48000.0, "only": (48000, 2)}
 MIC_ONLY = {"name": "USB PnP Audio Device", "max_input_channels": 1, "max_output_channels": 0}
 
 
@@ -94,6 +108,46 @@ def test_plays_through_the_callback_stream(bank) -> None:  # type: ignore[no-unt
     finally:
         out.close()
     assert not sd.streams[0].active
+
+
+def test_a_headset_that_plays_only_48_khz_stereo_gets_the_prompt_resampled(  # type: ignore[no-untyped-def]
+        bank, caplog: pytest.LogCaptureFixture) -> None:
+    sd = FakeSd([STEREO_48K])
+    player = PromptPlayer(bank)
+    with caplog.at_level(logging.INFO):
+        out = SoundDeviceOutput(player, "USB Audio", backend=sd).start()
+    sound = bank.sound("accepted.stop").astype(float)
+    try:
+        assert out.opened.wait(2.0)
+        stream = sd.streams[0]
+        assert (stream.samplerate, stream.channels, stream.blocksize) == (48000, 2, 480)
+        player.play("accepted.stop")
+        deadline = time.monotonic() + 3.0 + len(sound) / bank.rate_hz
+        while time.monotonic() < deadline and not player.history:
+            time.sleep(0.02)
+        while time.monotonic() < deadline and player.sounding():
+            time.sleep(0.02)
+    finally:
+        out.close()
+    pulled = np.concatenate(stream.pulled)
+    assert np.array_equal(pulled[:, 0], pulled[:, 1])
+    # Back at 16 kHz, the prompt is in what the device played, whole and at its level.
+    import soxr
+
+    heard = soxr.resample(pulled[:, 0].astype(np.float32), 48000, 16000).astype(float)
+    onset = int(np.flatnonzero(np.abs(heard) > 0.05 * np.abs(heard).max())[0])
+    first = int(np.flatnonzero(np.abs(sound) > 0.05 * np.abs(sound).max())[0])
+
+    def match(lag: int) -> float:
+        part = heard[lag:lag + len(sound)]
+        return float(np.corrcoef(part, sound)[0, 1]) if len(part) == len(sound) else -1.0
+
+    start = max(range(onset - first - 40, onset - first + 40), key=match)
+    assert match(start) > 0.99
+    part = heard[start:start + len(sound)]
+    assert abs(20 * np.log10(np.std(part) / np.std(sound))) < 0.5
+    assert any("16000 Hz mono refused" in r.getMessage() and "48000 Hz, 2 channel" in
+               r.getMessage() for r in caplog.records)
 
 
 def test_headset_without_earpiece_is_logged_once(bank, caplog: pytest.LogCaptureFixture) -> None:  # type: ignore[no-untyped-def]

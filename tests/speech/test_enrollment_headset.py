@@ -42,13 +42,19 @@ def test_an_altered_prompt_file_is_refused(tmp_path):
 class FakeSoundDevice:
     """Records what was played; ``rec`` returns the next scripted take (int16 column)."""
 
+    rate_hz = 16000
+    channels = 1
+
     def __init__(self, takes: list[np.ndarray]) -> None:
         self.takes = takes
         self.played: list[int] = []
+        self.played_sounds: list[np.ndarray] = []
 
     def play(self, data, samplerate, device=None):
-        assert samplerate == 16000 and data.dtype == np.float32
+        assert samplerate == self.rate_hz and data.dtype == np.float32
+        assert data.shape[1:] == (() if self.channels == 1 else (self.channels,))
         self.played.append(len(data))
+        self.played_sounds.append(data)
 
     def rec(self, frames, samplerate, channels, dtype, device=None):
         assert channels == 1 and dtype == "int16"
@@ -63,15 +69,24 @@ class FakeSoundDevice:
     def check_input_settings(self, **kwargs):
         pass  # 16 kHz mono is taken
 
+    def check_output_settings(self, **kwargs):
+        pass
+
 
 class StereoOnlyFakeSoundDevice(FakeSoundDevice):
-    """A headset that records only at 48 kHz in stereo: 16 kHz mono is refused."""
+    """A headset that records and plays only at 48 kHz in stereo: 16 kHz mono is refused."""
+
+    rate_hz = 48000
+    channels = 2
 
     def check_input_settings(self, **kwargs):
         raise OSError("Invalid sample rate [PaErrorCode -9997]")
 
+    check_output_settings = check_input_settings
+
     def query_devices(self, device=None, kind=None):
-        return {"name": "USB PnP", "max_input_channels": 2, "default_samplerate": 48000.0}
+        return {"name": "USB PnP", "max_input_channels": 2, "max_output_channels": 2,
+                "default_samplerate": 48000.0}
 
     def rec(self, frames, samplerate, channels, dtype, device=None):
         assert samplerate == 48000 and channels == 2 and dtype == "int16"
@@ -92,6 +107,14 @@ def test_a_take_from_a_headset_that_refuses_16_khz_mono_is_resampled(espeak):
     assert take.dtype == np.int16 and len(take) == int(3.5 * 16000)
     n = min(len(speech), len(take)) - 2
     assert np.corrcoef(take[:n].astype(float), speech[:n].astype(float))[0, 1] > 0.95
+    # The prompts were played too, at the headset's 48 kHz on both channels: the intro is
+    # the shipped 16 kHz intro, three times as many samples, the same sound.
+    intro = EnrollmentPrompts.load(ENROLL_DIR).sounds["intro"]
+    played = sd.played_sounds[0]
+    assert abs(len(played) - 3 * len(intro)) <= 3
+    assert np.array_equal(played[:, 0], played[:, 1])
+    down = (played[::3, 0] * 32768.0)[: len(intro)]
+    assert np.corrcoef(down, intro[: len(down)].astype(float))[0, 1] > 0.99
 
 
 def test_headset_session_prompts_beeps_records_and_reprompts(espeak):

@@ -135,7 +135,7 @@ def test_a_headset_that_refuses_16_khz_mono_is_recorded_at_its_rate_and_resample
     assert 7500 < np.abs(x).max() < 8500  # mixed down, not summed
     # continuous across frames: no step between the end of one and the start of the next
     assert np.abs(np.diff(x)).max() < 2 * np.pi * 440 / 16000 * 8000 * 1.1
-    assert "16 kHz mono refused" in caplog.text and f"{rate} Hz, 2 channel(s)" in caplog.text
+    assert "16000 Hz mono refused" in caplog.text and f"{rate} Hz, 2 channel(s)" in caplog.text
 
 
 def test_a_device_that_reports_no_usable_rate_is_retried_not_opened():
