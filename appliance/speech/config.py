@@ -69,6 +69,11 @@ class SpeechConfig:
     #: sounds nearest to the text scored against the audio without the prompt, and the
     #: clearly likeliest taken (engine_whisper, PHRASE_SCORE_*). False: not scored.
     whisper_phrase_scores: bool = True
+    #: CTranslate2's threads for one Whisper decoding (at most the voice process's three of
+    #: the Pi's four cores). Two were slower than one here, wall and CPU
+    #: (benchmarks/whisper_threads.py, docs/speech.md Known limits); more only when that
+    #: benchmark on the Pi says so.
+    whisper_threads: int = 1
     input_device: str = ""  # substring of the PortAudio device name; "" = default input
     #: The active wearer's profile (``exovoice enroll``); "" = the generic model.
     wearer: str = ""
@@ -199,6 +204,8 @@ def parse_speech_config(table: Any, source: str | None = None) -> SpeechConfig:
         whisper_voice_bank=s.boolean("whisper_voice_bank", d.whisper_voice_bank),
         whisper_name_check=s.boolean("whisper_name_check", d.whisper_name_check),
         whisper_phrase_scores=s.boolean("whisper_phrase_scores", d.whisper_phrase_scores),
+        whisper_threads=s.integer("whisper_threads", d.whisper_threads, min_value=1,
+                                  max_value=3),
         input_device=s.string("input_device", d.input_device),
         wearer=_wearer(s),
         profiles_dir=_path(s, "profiles_dir", d.profiles_dir, base) or d.profiles_dir,

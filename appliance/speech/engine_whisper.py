@@ -206,9 +206,10 @@ class WhisperRecognizer:
                  voice_bank: WearerTemplates | None = None,
                  pronunciations: Pronunciations | None = None,
                  name_check: WakeNameCheck | None = None,
-                 phrase_scores: bool = True) -> None:
+                 phrase_scores: bool = True, threads: int = 1) -> None:
         try:
-            self.model = model if model is not None else WhisperModel(model_dir)
+            self.model = model if model is not None else WhisperModel(model_dir,
+                                                                      threads=threads)
         except WhisperUnavailable as exc:
             raise EngineUnavailable(str(exc)) from None
         #: The wake word told from names like it by the encoder states around its end

@@ -276,6 +276,7 @@ class SpeechPipeline:
             whisper_model_dir=cfg.whisper_model_dir, whisper_templates=templates,
             whisper_voice_bank=bank, whisper_name_check=_load_name_check(cfg),
             whisper_phrase_scores=cfg.whisper_phrase_scores,
+            whisper_threads=cfg.whisper_threads,
         )
         vocab = getattr(recognizer, "vocab", vocab)
         return cls(cfg, recognizer, vocab, parser)

@@ -78,12 +78,13 @@ def create_recognizer(
     whisper_voice_bank: WearerTemplates | None = None,
     whisper_name_check: WakeNameCheck | None = None,
     whisper_phrase_scores: bool = True,
+    whisper_threads: int = 1,
 ) -> Recognizer:
     """``whisper_templates``: a wearer's ``WearerTemplates`` for the whisper engine;
     ``whisper_voice_bank``: other voices' (``voice_bank``), asked after a wearer's;
     ``whisper_name_check``: the wake word told from names like it (``wake_name_check``);
     ``whisper_phrase_scores``: phrases scored against the audio where nothing else gave a
-    command."""
+    command; ``whisper_threads``: CTranslate2's threads per decoding."""
     if engine == "pocketsphinx":
         from appliance.speech.engine_pocketsphinx import PocketsphinxRecognizer
 
@@ -101,7 +102,8 @@ def create_recognizer(
 
         return WhisperRecognizer(vocab, whisper_model_dir, templates=whisper_templates,
                                  voice_bank=whisper_voice_bank, name_check=whisper_name_check,
-                                 phrase_scores=whisper_phrase_scores)
+                                 phrase_scores=whisper_phrase_scores,
+                                 threads=whisper_threads)
     if engine == "vosk":
         from appliance.speech.engine_vosk import VoskRecognizer, resolve_vosk_model
 

@@ -14,6 +14,11 @@ def test_defaults_from_empty_table():
     assert parse_speech_config(None).engine == "whisper"
 
 
+def test_whisper_threads_are_read():
+    assert parse_speech_config(None).whisper_threads == 1
+    assert parse_speech_config({"whisper_threads": 2}).whisper_threads == 2
+
+
 def test_raw_min_snr_is_read():
     cfg = parse_speech_config({"denoise": {"raw_min_snr_db": 35}})
     assert cfg.denoise.raw_min_snr_db == 35.0 and cfg.denoise.enabled
@@ -37,6 +42,9 @@ def test_raw_min_snr_is_read():
         ({"wearer": "../anna"}, "speech.wearer"),
         ({"wearer": "anna smith"}, "speech.wearer"),
         ({"wearer": 7}, "speech.wearer"),
+        ({"whisper_threads": 0}, "speech.whisper_threads"),
+        ({"whisper_threads": 4}, "speech.whisper_threads"),
+        ({"whisper_threads": 1.5}, "speech.whisper_threads"),
     ],
 )
 def test_bad_values_name_the_key(table, key):
