@@ -123,6 +123,15 @@ class HeadsetTakes:
         self.sd = backend
         self.device = device if device not in ("", None) else None
         self._intro = False
+        self._formats: dict[str, tuple[int, int]] = {}
+
+    def _format(self, kind: str) -> tuple[int, int]:
+        """The headset's (rate, channels) for ``kind``, asked once per session: the fallback
+        is logged once, not at every prompt and take."""
+        if kind not in self._formats:
+            self._formats[kind] = device_format(self.sd, self.device, str(self.device or ""),
+                                                kind)
+        return self._formats[kind]
 
     @classmethod
     def open(cls, config_path: str | None, device: str | None,
@@ -140,7 +149,7 @@ class HeadsetTakes:
         return cls(prompts, sounddevice, name or None)
 
     def _play(self, key: str) -> None:
-        rate, channels = device_format(self.sd, self.device, str(self.device or ""), "output")
+        rate, channels = self._format("output")
         sound = self.prompts.sounds[key]
         if (rate, channels) != (SAMPLE_RATE_HZ, 1):
             sound = from_16k(sound, rate, channels)
@@ -159,7 +168,7 @@ class HeadsetTakes:
             self._play("background" if step.kind == "background"
                        else f"say_{prompt_key(step.text)}")
             self._play("beep")
-            rate, channels = device_format(self.sd, self.device, str(self.device or ""))
+            rate, channels = self._format("input")
             frames = int(WINDOW_S[step.kind] * rate)
             data = self.sd.rec(frames, samplerate=rate, channels=channels, dtype="int16",
                                device=self.device)

@@ -5,6 +5,7 @@ MockFactory."""
 from __future__ import annotations
 
 import json
+import logging
 
 import numpy as np
 import pytest
@@ -95,7 +96,8 @@ class StereoOnlyFakeSoundDevice(FakeSoundDevice):
         return np.round(np.stack([up, up], axis=1)).astype(np.int16)
 
 
-def test_a_take_from_a_headset_that_refuses_16_khz_mono_is_resampled(espeak):
+def test_a_take_from_a_headset_that_refuses_16_khz_mono_is_resampled(espeak, caplog):
+    caplog.set_level(logging.INFO, logger="appliance.speech.microphone")
     steps = enrollment_script(1)[:2]
     background = np.random.default_rng(0).normal(0, 20, 160000).astype(np.int16)
     speech = espeak("robot, keep moving", "en-us+m5")
@@ -115,6 +117,9 @@ def test_a_take_from_a_headset_that_refuses_16_khz_mono_is_resampled(espeak):
     assert np.array_equal(played[:, 0], played[:, 1])
     down = (played[::3, 0] * 32768.0)[: len(intro)]
     assert np.corrcoef(down, intro[: len(down)].astype(float))[0, 1] > 0.99
+    # Asked once per direction for the session, not at every prompt and take.
+    refused = [r.getMessage() for r in caplog.records if "mono refused" in r.getMessage()]
+    assert len(refused) == 2 and sum("headset output" in m for m in refused) == 1
 
 
 def test_headset_session_prompts_beeps_records_and_reprompts(espeak):
