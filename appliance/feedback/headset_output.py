@@ -19,6 +19,7 @@ import numpy as np
 
 from appliance.condition_log import ConditionLog
 from appliance.feedback.player import PromptPlayer
+from appliance.speech.capture import StreamResampler
 
 log = logging.getLogger(__name__)
 
@@ -52,23 +53,16 @@ class DeviceRateFill:
     delay) and hands the device its rate on every channel. The player keeps counting its own
     samples, so its echo tail stays right in device time."""
 
-    def __init__(self, player: PromptPlayer, rate_hz: int, channels: int) -> None:
-        import soxr
-
+    def __init__(self, player: PromptPlayer, rate_hz: int) -> None:
         self.player = player
-        self.channels = channels
-        self._resampler = soxr.ResampleStream(player.rate_hz, rate_hz, 1, dtype="float32",
-                                              quality="HQ")
+        self._resampler = StreamResampler(player.rate_hz, rate_hz)
         self._block = np.zeros(round(BLOCK_S * player.rate_hz), dtype=np.int16)
-        self._pending = np.zeros(0, dtype=np.float32)
 
     def __call__(self, outdata: np.ndarray, frames: int, _time: Any, _status: Any) -> None:
-        while len(self._pending) < frames:
+        while len(self._resampler) < frames:
             self.player.fill(self._block)
-            chunk = self._resampler.resample_chunk(self._block.astype(np.float32))
-            self._pending = np.concatenate([self._pending, chunk])
-        out, self._pending = self._pending[:frames], self._pending[frames:]
-        samples = np.clip(np.rint(out), -32768, 32767).astype(np.int16)
+            self._resampler.push(self._block)
+        samples = self._resampler.take(frames)
         if outdata.ndim == 2:
             outdata[:] = samples[:, None]
         else:
@@ -113,7 +107,7 @@ class SoundDeviceOutput:
                                        self.player.rate_hz)
         callback: Any = self._callback
         if (rate, channels) != (self.player.rate_hz, 1):
-            callback = DeviceRateFill(self.player, rate, channels)
+            callback = DeviceRateFill(self.player, rate)
         stream = sd.OutputStream(samplerate=rate, channels=channels, dtype="int16",
                                  blocksize=round(BLOCK_S * rate), latency="low",
                                  device=device, callback=callback)

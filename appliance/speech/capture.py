@@ -31,6 +31,12 @@ class AudioSource(Protocol):
     def frames(self) -> Iterator[np.ndarray]: ...
 
 
+def to_pcm16(x: np.ndarray) -> np.ndarray:
+    """Float samples at int16 scale rounded and clipped to int16: a resampler's overshoot
+    past full scale is clipped, never wrapped."""
+    return np.clip(np.round(x), -32768, 32767).astype(np.int16)
+
+
 def to_mono_16k(samples: np.ndarray, rate_hz: int) -> np.ndarray:
     """Mix channels down and resample to 16 kHz int16 (samples: (n,) or (n, channels))."""
     import soxr
@@ -40,7 +46,7 @@ def to_mono_16k(samples: np.ndarray, rate_hz: int) -> np.ndarray:
         x = x.mean(axis=1)
     if rate_hz != SAMPLE_RATE_HZ:
         x = soxr.resample(x, rate_hz, SAMPLE_RATE_HZ, quality="HQ")
-    return np.clip(np.round(x), -32768, 32767).astype(np.int16)
+    return to_pcm16(x)
 
 
 def from_16k(samples: np.ndarray, rate_hz: int, channels: int) -> np.ndarray:
@@ -51,8 +57,33 @@ def from_16k(samples: np.ndarray, rate_hz: int, channels: int) -> np.ndarray:
     x = samples.astype(np.float32).reshape(-1)
     if rate_hz != SAMPLE_RATE_HZ:
         x = soxr.resample(x, SAMPLE_RATE_HZ, rate_hz, quality="HQ")
-    out = np.clip(np.round(x), -32768, 32767).astype(np.int16)
-    return np.repeat(out[:, None], channels, axis=1)
+    return np.repeat(to_pcm16(x)[:, None], channels, axis=1)
+
+
+class StreamResampler:
+    """soxr HQ as a stream between a device's rate and the pipeline's, in blocks of any
+    size on each side: the microphone pushes its device blocks and takes 10 ms frames, the
+    headset output pushes 10 ms of prompt and takes what the device asks for."""
+
+    def __init__(self, in_rate_hz: int, out_rate_hz: int) -> None:
+        import soxr
+
+        self._resampler = soxr.ResampleStream(in_rate_hz, out_rate_hz, 1, dtype="float32",
+                                              quality="HQ")
+        self._pending = np.zeros(0, np.float32)
+
+    def __len__(self) -> int:
+        """Samples resampled and not yet taken."""
+        return len(self._pending)
+
+    def push(self, samples: np.ndarray) -> None:
+        chunk = self._resampler.resample_chunk(np.asarray(samples, np.float32).reshape(-1))
+        self._pending = np.concatenate([self._pending, chunk])
+
+    def take(self, n: int) -> np.ndarray:
+        """The next ``n`` samples as int16 (fewer when fewer are pending)."""
+        out, self._pending = self._pending[:n], self._pending[n:]
+        return to_pcm16(out)
 
 
 #: WAV format tags that Python 3.11's ``wave`` refuses and libsndfile reads: IEEE float,

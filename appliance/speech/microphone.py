@@ -18,7 +18,12 @@ from typing import Any
 import numpy as np
 
 from appliance.condition_log import ConditionLog
-from appliance.speech.capture import FRAME_SAMPLES, SAMPLE_RATE_HZ, AudioReadError
+from appliance.speech.capture import (
+    FRAME_SAMPLES,
+    SAMPLE_RATE_HZ,
+    AudioReadError,
+    StreamResampler,
+)
 
 log = logging.getLogger(__name__)
 #: A device reporting more than this is taken as a bad report, not opened.
@@ -123,11 +128,7 @@ class MicrophoneSource:
         block = _device_block(rate)
         resampler = None
         if rate != SAMPLE_RATE_HZ or channels != 1:
-            import soxr
-
-            resampler = soxr.ResampleStream(rate, SAMPLE_RATE_HZ, 1, dtype="float32",
-                                            quality="HQ")
-        pending = np.zeros(0, np.float32)
+            resampler = StreamResampler(rate, SAMPLE_RATE_HZ)
         while True:
             data, overflowed = stream.read(block)
             if overflowed:
@@ -135,11 +136,9 @@ class MicrophoneSource:
             if resampler is None:  # the device's own 16 kHz mono: as read
                 yield np.asarray(data, dtype=np.int16).reshape(-1)[:FRAME_SAMPLES]
                 continue
-            x = np.asarray(data, dtype=np.float32).reshape(-1, channels).mean(axis=1)
-            pending = np.concatenate([pending, resampler.resample_chunk(x)])
-            while len(pending) >= FRAME_SAMPLES:
-                frame, pending = pending[:FRAME_SAMPLES], pending[FRAME_SAMPLES:]
-                yield np.clip(np.round(frame), -32768, 32767).astype(np.int16)
+            resampler.push(np.asarray(data, dtype=np.float32).reshape(-1, channels).mean(axis=1))
+            while len(resampler) >= FRAME_SAMPLES:
+                yield resampler.take(FRAME_SAMPLES)
 
     def frames(self) -> Iterator[np.ndarray]:
         sd = self._backend if self._backend is not None else load_sounddevice()
