@@ -18,7 +18,7 @@ import numpy as np
 
 from appliance.feedback.outcomes import NOT_UNDERSTOOD, WAKE
 from appliance.feedback.player import PromptPlayer
-from appliance.speech.capture import FRAME_SAMPLES, SAMPLE_RATE_HZ
+from appliance.speech.capture import FRAME_SAMPLES, SAMPLE_RATE_HZ, to_pcm16
 
 DEFAULT_LEAK_DB = -20.0
 DEFAULT_DELAY_S = 0.03
@@ -45,7 +45,7 @@ class EchoPath:
             self._line.append(out)
             echo = self._line.popleft()
             mixed = frame.astype(np.float32) + echo.astype(np.float32) * self.gain
-            yield np.clip(np.rint(mixed), -32768, 32767).astype(np.int16)
+            yield to_pcm16(mixed)
 
 
 def simulated_outcome(event: Any) -> str | None:

@@ -21,6 +21,7 @@ import numpy as np
 from appliance.feedback.outcomes import OUTCOMES, WAKE
 from appliance.feedback.prompt_list import PromptLanguage
 from appliance.feedback.prompt_render import MANIFEST, MANIFEST_VERSION, PACKAGED_PROMPTS_DIR
+from appliance.speech.capture import to_pcm16
 
 MAX_PROMPT_S = 4.0
 
@@ -106,7 +107,7 @@ def load_prompt_bank(language: PromptLanguage, directory: Path | None = None,
         if not 0 < samples.size <= MAX_PROMPT_S * rate:
             raise PromptError(f"{path}: {samples.size / max(rate, 1):.2f} s long (1 sample to "
                               f"{MAX_PROMPT_S:g} s expected)")
-        scaled = np.clip(np.rint(samples * gain), -32768, 32767).astype(np.int16)
+        scaled = to_pcm16(samples * gain)
         scaled.setflags(write=False)
         sounds[outcome] = scaled
     return PromptBank(rate_hz, MappingProxyType(sounds),

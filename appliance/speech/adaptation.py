@@ -34,6 +34,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from appliance.speech.capture import to_pcm16
 from appliance.speech.command_model import (
     FEATURE_DIM,
     NONE,
@@ -112,7 +113,7 @@ def _mix(speech: np.ndarray, noise: np.ndarray, snr_db: float, rng: np.random.Ge
     x = x + n * np.sqrt(augment.active_power(x) / 10 ** (snr_db / 10.0))
     peak = np.abs(x).max()
     x *= 32767.0 * 10 ** (float(rng.uniform(-18.0, -3.0)) / 20.0) / (peak + 1e-9)
-    return np.clip(np.rint(x), -32768, 32767).astype(np.int16)
+    return to_pcm16(x)
 
 
 def _resample(x: np.ndarray, factor: float) -> np.ndarray:

@@ -32,8 +32,9 @@ class AudioSource(Protocol):
 
 
 def to_pcm16(x: np.ndarray) -> np.ndarray:
-    """Float samples at int16 scale rounded and clipped to int16: a resampler's overshoot
-    past full scale is clipped, never wrapped."""
+    """Float samples at int16 scale rounded (half to even) and clipped to int16: an
+    overshoot past full scale (a resampler's, a gain's, a mix's) is clipped, never wrapped.
+    Every path that makes int16 audio goes through this one rounding."""
     return np.clip(np.round(x), -32768, 32767).astype(np.int16)
 
 

@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from appliance.speech.capture import FRAME_SAMPLES, SAMPLE_RATE_HZ
+from appliance.speech.capture import FRAME_SAMPLES, SAMPLE_RATE_HZ, to_pcm16
 
 RNNOISE_RATE_HZ = 48000
 RNNOISE_FRAME = 480
@@ -138,10 +138,10 @@ class RnnoiseDenoiser:
             self._pending16 = np.concatenate((self._pending16, down))
         result: list[DenoisedFrame] = []
         while len(self._pending16) >= FRAME_SAMPLES:
-            samples = np.clip(np.round(self._pending16[:FRAME_SAMPLES]), -32768, 32767)
+            samples = to_pcm16(self._pending16[:FRAME_SAMPLES])
             self._pending16 = self._pending16[FRAME_SAMPLES:]
             # One 16 kHz frame spans one RNNoise frame; the newest probability is the closest.
             prob = probs[min(len(result), len(probs) - 1)] if probs else self._last_prob
-            raw = self._raw.popleft() if self._raw else samples.astype(np.int16)
-            result.append(DenoisedFrame(samples.astype(np.int16), prob, raw))
+            raw = self._raw.popleft() if self._raw else samples
+            result.append(DenoisedFrame(samples, prob, raw))
         return result

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from appliance.speech.capture import SAMPLE_RATE_HZ, write_wav
+from appliance.speech.capture import SAMPLE_RATE_HZ, to_pcm16, write_wav
 from appliance.speech.enrollment import BACKGROUND_S, enrollment_script
 from appliance.speech.tts import Voice, synthesize
 
@@ -68,7 +68,7 @@ def write_synthetic_takes(voice: Voice, out_dir: Path, *, seed: int = 100, takes
                 x = np.concatenate([np.zeros(lead), speech, np.zeros(tail)])
                 x += room_tone(len(x), nrng) * noise_rms
             name = f"{step.key}.wav"
-            write_wav(out_dir / name, np.clip(np.rint(x), -32768, 32767).astype(np.int16))
+            write_wav(out_dir / name, to_pcm16(x))
             rows.append((name, step.key))
     manifest = out_dir / "manifest.csv"
     with manifest.open("w", newline="") as fh:

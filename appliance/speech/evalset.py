@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from appliance.speech.capture import SAMPLE_RATE_HZ, write_wav
+from appliance.speech.capture import SAMPLE_RATE_HZ, to_pcm16, write_wav
 from appliance.speech.tts import Voice, synthesize
 
 __all__ = ["HELDOUT_VOICES", "TUNE_VOICES", "Voice", "generate_items", "synthesize",
@@ -211,7 +211,7 @@ def _mix(clean: np.ndarray, noise: np.ndarray, snr_db: float, speech_power: floa
 def _to_int16(x: np.ndarray, peak: float = 0.5) -> np.ndarray:
     m = np.abs(x).max()
     scale = peak * 32767 / m if m > 0 else 1.0
-    return np.clip(np.round(x * scale), -32768, 32767).astype(np.int16)
+    return to_pcm16(x * scale)
 
 
 def generate_items(

@@ -34,7 +34,7 @@ from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
-from appliance.speech.capture import FRAME_DURATION_S, FRAME_SAMPLES, AudioSource
+from appliance.speech.capture import FRAME_DURATION_S, FRAME_SAMPLES, AudioSource, to_pcm16
 from appliance.speech.config import SpeechConfig, load_speech_config
 from appliance.speech.denoise import DenoisedFrame, RnnoiseDenoiser
 from appliance.speech.echo_gate import SUPPRESSED_GAIN, EchoGate
@@ -507,7 +507,7 @@ class SpeechPipeline:
                 self._gain_db = max(0.0, cfg.recognizer_level_db - level_db)
         if self._gain_db != 0.0:
             gain = 10.0 ** (self._gain_db / 20.0)
-            frame = np.clip(np.rint(frame * gain), -32768, 32767).astype(np.int16)
+            frame = to_pcm16(frame * gain)
         self.recognizer.feed(frame)
 
     def _utterance_gain_db(self, peak_db: float | None) -> float:

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from appliance.speech.capture import SAMPLE_RATE_HZ
+from appliance.speech.capture import SAMPLE_RATE_HZ, to_pcm16
 
 NOISE_KINDS = ("coloured", "machine", "babble")
 
@@ -115,4 +115,4 @@ def apply(speech: np.ndarray, aug: Augmentation, rng: np.random.Generator,
     peak = np.abs(x).max()
     if peak > 0:
         x *= 32767.0 * 10.0 ** (aug.peak_dbfs / 20.0) / peak
-    return np.clip(np.rint(x), -32768, 32767).astype(np.int16)
+    return to_pcm16(x)
