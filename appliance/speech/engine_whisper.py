@@ -718,6 +718,15 @@ class WhisperRecognizer:
             self._partial = words
         return list(self._partial)
 
+    @property
+    def pause_decoding(self) -> tuple[WhisperResult, tuple[str, ...]] | None:
+        """The decoding made at this utterance's latest pause and its reading as the partial
+        (cut to the wake word when not sure enough), or None. For measuring where the wait
+        goes (benchmarks/speech_latency_parts.py); nothing in the engine reads it."""
+        if self._cached is None or self._partial is None:
+            return None
+        return self._cached[2], tuple(self._partial)
+
     def _read(self, result: WhisperResult) -> tuple[Word, ...]:
         """The words of a decoding at the end of an utterance: Whisper's text by the rules of
         ``_words``, then the takes' second opinion and the reading by sound where it gave no

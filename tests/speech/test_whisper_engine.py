@@ -791,9 +791,15 @@ def test_only_a_sure_command_at_a_pause_ends_the_utterance_early(text, logprob, 
     model = ScriptedModel(WhisperResult(text, "", logprob, 0.0))
     rec = WhisperRecognizer(_vocab(), model=model)  # type: ignore[arg-type]
     _speak(rec, 50, 20)
+    assert rec.pause_decoding is None  # nothing decoded until the partial is asked
     assert rec.partial() == partial
+    # What benchmarks/speech_latency_parts.py reads: the decoding and its cut reading.
+    decoding = rec.pause_decoding
+    assert decoding is not None and decoding[0].text == text
+    assert list(decoding[1]) == partial
     assert [w.text for w in rec.finish().words] == final
     assert model.calls == 1
+    assert rec.pause_decoding is None  # the next utterance starts without one
 
 
 @pytest.mark.parametrize(("text", "words"), [
