@@ -88,7 +88,7 @@ def main() -> int:
         print(f"no manifest at {args.manifest}: run `make speech-evalset` first",
               file=sys.stderr)
         return 2
-    rows = [r for r in read_manifest(args.manifest) if r.intent != "none"]
+    rows = [r for r in read_manifest(args.manifest) if r.intent is not None]
     if args.limit:
         rows = rows[:args.limit]
     print(describe_machine())
