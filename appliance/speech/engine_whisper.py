@@ -595,7 +595,15 @@ class WhisperRecognizer:
         Whisper wrote the wake word (without it nothing may fire)."""
         wake = self._wake_written(result)
         if self.templates is not None:
-            rescued = self._rescue(result, words, self.templates, "the wearer's", WEARER_RULE,
+            # Over a text whose command words were copied from the prompt (``_words``), the
+            # wearer's takes need the stricter rule even where Whisper was unsure: the copy
+            # says the audio did not carry those words, and a take of the same command near
+            # it is then weaker evidence. Found on a tune voice: eSpeak en-gb rp f5's
+            # "robot, hello there", written "Robot, slow down." (copied, p 0.004), was taken
+            # as slow_down by its own "robot, slow down" take, 0.082 before a negative (the
+            # profile's one false activation; docs/wearers.md).
+            unsure = WEARER_SURE_RULE if self._copied_from_prompt(result) else WEARER_RULE
+            rescued = self._rescue(result, words, self.templates, "the wearer's", unsure,
                                    WEARER_SURE_RULE if wake else None)
             if rescued is not words or self.voice_bank is None:
                 return rescued
@@ -603,6 +611,12 @@ class WhisperRecognizer:
             return self._rescue(result, words, self.voice_bank, "another voice's",
                                 VOICE_BANK_RULE, VOICE_BANK_SURE_RULE)
         return words
+
+    def _copied_from_prompt(self, result: WhisperResult) -> bool:
+        """The text's command words have less support without the prompt than its floor
+        (``_support_floor``): ``_words`` read it as nothing heard."""
+        support = self.command_support(result)
+        return support is not None and support < self._support_floor(result)
 
     def _wake_written(self, result: WhisperResult) -> bool:
         """Whisper wrote the wake word, and neither its place in the audio nor a name like it
@@ -755,8 +769,7 @@ class WhisperRecognizer:
         if not heard or " ".join(heard) in self._command_heads or \
                 not self._wake_written(result):
             return words
-        support = self.command_support(result)
-        if support is not None and support < self._support_floor(result):
+        if self._copied_from_prompt(result):
             # Its command words were copied from the prompt (``_words``): no evidence that
             # "robot" was said either. Of about 900 such texts scored over the eval sets and
             # the walking benchmark, none gave a command, each at about 100 ms of CPU

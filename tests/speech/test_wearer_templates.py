@@ -140,25 +140,49 @@ def test_templates_never_override_what_whisper_heard_or_guess(text, logprob, enc
         assert set(heard[1:]) == {"<other>"}
 
 
-def test_over_a_sure_text_only_a_take_far_clearer_than_every_negative_speaks():
-    """The real near misses are texts Whisper was sure of ("robot, keep quiet"): over them a
-    take speaks only under the stricter rule, and never without the wake word."""
+def _between_the_rules() -> np.ndarray:
+    """An utterance between a "stand" take and a negative: near enough the take for the rule
+    over unsure texts, not for the stricter one."""
     t = _templates()
-    between = None
     for a in np.linspace(0.0, 1.0, 201):
         q = ((1 - a) * _seq(10) + a * _seq(30)).astype(np.float32)
         m = t.match(q)
         if (m is not None and m.intent == "stand" and m.accepted_by(WEARER_RULE)
                 and not m.accepted_by(WEARER_SURE_RULE)):
-            between = q
-            break
-    assert between is not None
+            return q
+    raise AssertionError("no utterance between the two rules")
+
+
+def test_over_a_sure_text_only_a_take_far_clearer_than_every_negative_speaks():
+    """The real near misses are texts Whisper was sure of ("robot, keep quiet"): over them a
+    take speaks only under the stricter rule, and never without the wake word."""
+    between = _between_the_rules()
     assert _heard(_engine("Robot, sand op.", -1.4, between)) == ["robot", "stand", "up"]
     assert "stand" not in _heard(_engine("Robot, what time is it?", -0.2, between))
     # The wearer's own take, far from every negative: taken even over a sure text...
     assert _heard(_engine("Robot, go to change.", -0.2, _seq(10))) == ["robot", "stand", "up"]
     # ...but never without the wake word in what Whisper wrote.
     assert "stand" not in _heard(_engine("Go to change.", -0.2, _seq(10)))
+
+
+def test_over_a_text_copied_from_the_prompt_a_take_needs_the_stricter_rule():
+    """Command words with no support without the prompt (a copy of it, ``_words``) are no
+    evidence for that command: the wearer's takes then speak only under the sure rule, even
+    where Whisper was unsure (a tune voice's "robot, hello there" became slow_down so)."""
+    between = _between_the_rules()
+    copied = ((" Robot", 0.2), (",", 0.5), (" stand", 0.001), (" up", 0.002), (".", 0.5))
+    said = ((" Robot", 0.2), (",", 0.5), (" stand", 0.4), (" up", 0.5), (".", 0.5))
+
+    def engine(unprompted, encoded):
+        model = TemplatedModel(WhisperResult("Robot, stand up.", "", -0.8, 0.01, unprompted,
+                                             encoded))
+        return WhisperRecognizer(_vocab(), model=model,  # type: ignore[arg-type]
+                                 templates=_templates())
+
+    assert _heard(engine(said, between)) == ["robot", "stand", "up"]  # heard by Whisper
+    assert _heard(engine(copied, between)) == []  # a copy, and the take not clear enough
+    # The take itself, far from every negative: clear enough under the stricter rule too.
+    assert _heard(engine(copied, _seq(10))) == ["robot", "stand", "up"]
 
 
 def test_templates_of_other_whisper_weights_are_refused_by_the_engine():
