@@ -102,9 +102,7 @@ def score(pipeline: SpeechPipeline, rows: list) -> dict:
             "all": f"{100 * (m['ier'] or 0):.1f} %", "fa_no_wake": fa(NO_WAKE),
             "fa_near_miss": fa(NEAR_MISS), "ier_all": m["ier"],
             "fa_nonspeech": fa("distractor_nonspeech"),
-            "errors": [f"{t.row.wav}: expected {t.row.intent or 'none'}, fired {t.fired}, "
-                       f"heard {t.hypothesis!r}" for t in trials
-                       if (t.false_activation if t.row.intent is None else t.intent_error)]}
+            "errors": [t.describe() for t in trials if t.wrong]}
 
 
 def rss_mb(wearer: str, profiles_dir: Path, wav: Path, engine: str) -> float:

@@ -212,10 +212,8 @@ def cmd_eval_speech(args: argparse.Namespace) -> int:
             print(f"wrote {args.plot}{scored}")
     if args.errors:
         for t in trials:
-            wrong = t.false_activation if t.row.intent is None else t.intent_error
-            if wrong:
-                print(f"  {t.row.wav}: expected {t.row.intent or 'none'}, fired {t.fired}, "
-                      f"heard {t.hypothesis!r}")
+            if t.wrong:
+                print(f"  {t.describe()}")
     if args.json:
         sys.stdout.flush()
         print(json.dumps(total.metrics(), sort_keys=True))

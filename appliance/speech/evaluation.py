@@ -136,6 +136,16 @@ class TrialResult:
     def false_activation(self) -> bool:
         return bool(self.fired)
 
+    @property
+    def wrong(self) -> bool:
+        """Scored as an error: a non-command that fired, or a command not fired as itself."""
+        return self.false_activation if self.row.intent is None else self.intent_error
+
+    def describe(self) -> str:
+        """One line for a list of wrong files (``eval-speech --errors``, the benchmarks)."""
+        return (f"{self.row.wav}: expected {self.row.intent or 'none'}, fired {self.fired}, "
+                f"heard {self.hypothesis!r}")
+
 
 def percentile(values: list[float], q: float) -> float | None:
     if not values:

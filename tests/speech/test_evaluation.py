@@ -113,3 +113,15 @@ def test_manifest_format_is_in_the_help_and_the_docs() -> None:
     assert MANIFEST_FORMAT.strip() in out
     docs = (Path(__file__).resolve().parents[2] / "docs" / "speech.md").read_text()
     assert MANIFEST_FORMAT.strip() in docs
+
+
+def test_a_wrong_file_is_a_non_command_that_fired_or_a_command_not_fired_as_itself():
+    def trial(intent, fired, heard=""):
+        return TrialResult(ManifestRow(Path("a.wav"), "", intent), fired, heard, None, 0, 1)
+
+    assert not trial("stop", ["stop"]).wrong
+    assert trial("stop", []).wrong and trial("stop", ["stop", "stop"]).wrong
+    assert trial("walk", ["slow_down"]).wrong
+    assert not trial(None, []).wrong and trial(None, ["sit"]).wrong
+    assert trial(None, ["sit"], "robot sit").describe() == \
+        "a.wav: expected none, fired ['sit'], heard 'robot sit'"
