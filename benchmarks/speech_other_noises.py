@@ -15,9 +15,11 @@ with four more, each at 10 and 5 dB under the speech's active level (as the eval
   levels spread over 12 dB. At 10 dB by power the loudest of them is far over the speech;
 - ``street``: low rumble with cars passing (band-limited noise swelling over 1.5-3 s).
 
-It prints, per variant, the intent error rate of the commands and the false activations of
-the distractors and of the noise alone next to the same files without noise, from one run on
-one core. Nothing is chosen on it: it shows where the engine stands in noise it never met.
+It prints, per variant, the intent error rate of the commands and of the stops among them,
+the false activations of the distractors and of the noise alone, and how many files fired a
+command other than stop that was not said ("not stop": a motion or a change of it where a
+stop would only hold), next to the same files without noise, from one run on one core.
+Nothing is chosen on it: it shows where the engine stands in noise it never met.
 
     python benchmarks/speech_other_noises.py [--engine whisper] [--split tune|heldout|both]
         [--cpu N] [--evalset out/speech_evalset] [--variants NAME ...] [--config FILE]
@@ -103,8 +105,8 @@ def main() -> int:
         print(f"{args.engine} {split}: {sum(r.intent is not None for r in rows)} clean "
               f"commands, {sum(r.intent is None for r in rows)} clean distractors, "
               f"{NOISE_ALONE_FILES} x {NOISE_ALONE_S:g} s of each noise alone", flush=True)
-        print(f"  {'variant':14s} {'IER':>16s} {'FA after wake':>14s} {'FA no wake':>11s} "
-              f"{'alone':>6s} {'p50 / p95 ms':>14s}")
+        print(f"  {'variant':14s} {'IER':>16s} {'stop IER':>9s} {'FA after wake':>14s} "
+              f"{'FA no wake':>11s} {'alone':>6s} {'not stop':>9s} {'p50 / p95 ms':>14s}")
         for name in args.variants:
             tally = VariantTally()
             alone = VariantTally()
@@ -121,11 +123,13 @@ def main() -> int:
             p50, p95 = m["latency_ms_p50"], m["latency_ms_p95"]
             fa_alone = (f"{alone.other.false_activations}/{alone.other.distractors}"
                         if alone.other.distractors else "-")
+            stops = tally.stops.metrics()["ier"]
             print(f"  {name:14s} {100 * (m['ier'] or 0):5.1f} % ({tally.commands.intent_errors:2d}/"
-                  f"{tally.commands.commands}) {tally.after_wake.false_activations:5d}/"
+                  f"{tally.commands.commands}) {100 * (stops or 0):7.1f} % "
+                  f"{tally.after_wake.false_activations:5d}/"
                   f"{tally.after_wake.distractors:<8d} {tally.other.false_activations:4d}/"
-                  f"{tally.other.distractors:<6d} {fa_alone:>6s} {p50:6.0f} / {p95:4.0f}",
-                  flush=True)
+                  f"{tally.other.distractors:<6d} {fa_alone:>6s} "
+                  f"{tally.not_stop + alone.not_stop:9d} {p50:6.0f} / {p95:4.0f}", flush=True)
             for line in tally.wrong + alone.wrong:
                 print(f"      fired: {line}")
     return 0

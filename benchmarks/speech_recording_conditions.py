@@ -57,6 +57,8 @@ class VariantTally:
     after_wake: Summary = field(default_factory=Summary)
     other: Summary = field(default_factory=Summary)
     wrong: list[str] = field(default_factory=list)
+    #: Files that fired a command other than stop that was not said.
+    not_stop: int = 0
 
     def add(self, row: ManifestRow, trial: TrialResult) -> None:
         which = self.commands if row.intent is not None else \
@@ -66,6 +68,7 @@ class VariantTally:
             self.stops.add(trial)
         if trial.fired and trial.fired != [row.intent]:
             self.wrong.append(f"{row.wav.name} ({row.transcript!r}) -> {trial.fired}")
+            self.not_stop += any(i not in ("stop", row.intent) for i in trial.fired)
 
 
 def render(row: ManifestRow, effect: tuple[str, ...], factor: float, out: Path) -> ManifestRow:
