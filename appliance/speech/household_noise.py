@@ -17,14 +17,12 @@ import numpy as np
 
 from appliance.speech.capture import SAMPLE_RATE_HZ
 
-SR = SAMPLE_RATE_HZ
-
 
 def _shaped(rng: np.random.Generator, n: int, gain: Callable[[np.ndarray], np.ndarray]
             ) -> np.ndarray:
     """White noise given the magnitude response ``gain(f_hz)``."""
     spec = np.fft.rfft(rng.standard_normal(n))
-    f = np.fft.rfftfreq(n, 1 / SR)
+    f = np.fft.rfftfreq(n, 1 / SAMPLE_RATE_HZ)
     return np.fft.irfft(spec * gain(f), n)
 
 
@@ -37,9 +35,9 @@ def pink(n: int, rng: np.random.Generator) -> np.ndarray:
 def _tone(freq_hz: float, n: int, decay_s: float, attack_s: float = 0.01,
           harmonics: int = 5) -> np.ndarray:
     """A harmonic tone (partials falling as 1/k) with a linear attack and exponential decay."""
-    t = np.arange(n) / SR
+    t = np.arange(n) / SAMPLE_RATE_HZ
     x = sum(np.sin(2 * np.pi * k * freq_hz * t) / k for k in range(1, harmonics + 1)
-            if k * freq_hz < SR / 2)
+            if k * freq_hz < SAMPLE_RATE_HZ / 2)
     env = np.minimum(t / attack_s, 1.0) * np.exp(-t / decay_s)
     return np.asarray(x) * env
 
@@ -48,7 +46,7 @@ def music(n: int, rng: np.random.Generator) -> np.ndarray:
     """Four chords of two seconds (I V vi IV) over and over, a bass note on every beat, an
     eighth-note melody from the major scale, a kick on beats one and three, a hi-hat on
     every eighth; 120 beats a minute, the key and the start at random."""
-    beat = SR // 2
+    beat = SAMPLE_RATE_HZ // 2
     total = n + 8 * beat
     x = np.zeros(total)
     root_hz = 110.0 * 2 ** (rng.integers(0, 12) / 12)
@@ -76,8 +74,9 @@ def music(n: int, rng: np.random.Generator) -> np.ndarray:
             note = hz(scale[int(rng.integers(0, len(scale)))], 2)
             seg = _tone(note, min(beat // 2, total - start), decay_s=0.2)
             x[start : start + len(seg)] += 0.35 * seg
-            hat = rng.standard_normal(min(SR // 50, total - start))
-            hat = np.diff(hat, prepend=0.0) * np.exp(-np.arange(len(hat)) / (SR * 0.005))
+            hat = rng.standard_normal(min(SAMPLE_RATE_HZ // 50, total - start))
+            decay = np.exp(-np.arange(len(hat)) / (SAMPLE_RATE_HZ * 0.005))
+            hat = np.diff(hat, prepend=0.0) * decay
             x[start : start + len(hat)] += 0.15 * hat
     start = int(rng.integers(0, 8 * beat))
     return x[start : start + n]
@@ -86,17 +85,17 @@ def music(n: int, rng: np.random.Generator) -> np.ndarray:
 def clatter(n: int, rng: np.random.Generator) -> np.ndarray:
     """Clicks and ringing metal: damped partials between 1.5 and 6 kHz behind a 5 ms burst."""
     x = np.zeros(n)
-    at = int(rng.exponential(SR / 2.5))
+    at = int(rng.exponential(SAMPLE_RATE_HZ / 2.5))
     while at < n:
-        m = min(int(0.3 * SR), n - at)
-        t = np.arange(m) / SR
+        m = min(int(0.3 * SAMPLE_RATE_HZ), n - at)
+        t = np.arange(m) / SAMPLE_RATE_HZ
         ring = sum(np.sin(2 * np.pi * rng.uniform(1500, 6000) * t + rng.uniform(0, 6))
                    * np.exp(-t / rng.uniform(0.03, 0.15)) for _ in range(3))
         click = np.zeros(m)
-        k = min(SR // 200, m)
+        k = min(SAMPLE_RATE_HZ // 200, m)
         click[:k] = rng.standard_normal(k)
         x[at : at + m] += 10 ** (rng.uniform(-12, 0) / 20) * (np.asarray(ring) + 2 * click)
-        at += int(rng.exponential(SR / 2.5)) + k
+        at += int(rng.exponential(SAMPLE_RATE_HZ / 2.5)) + k
     return x
 
 
@@ -106,9 +105,10 @@ def street(n: int, rng: np.random.Generator) -> np.ndarray:
     rumble /= rumble.std() + 1e-12
     car = _shaped(rng, n, lambda f: 1.0 / (1.0 + (f / 800.0) ** 3))
     car /= car.std() + 1e-12
-    t = np.arange(n) / SR
+    t = np.arange(n) / SAMPLE_RATE_HZ
+    duration_s = n / SAMPLE_RATE_HZ
     swell = np.zeros(n)
-    for centre in rng.uniform(-1.5, n / SR + 1.5, size=max(1, int(n / SR / 2.5))):
+    for centre in rng.uniform(-1.5, duration_s + 1.5, size=max(1, int(duration_s / 2.5))):
         swell += np.exp(-0.5 * ((t - centre) / rng.uniform(0.4, 0.8)) ** 2)
     return 0.5 * rumble + car * swell * 1.5
 
