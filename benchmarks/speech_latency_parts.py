@@ -34,8 +34,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from machine_info import describe_machine
 
 from appliance.speech.capture import read_wav, split_frames
-from appliance.speech.engine_whisper import MIN_AVG_LOGPROB_EARLY
+from appliance.speech.engine_whisper import MIN_AVG_LOGPROB_EARLY, OTHER_TOKEN
 from appliance.speech.evaluation import read_manifest
+from appliance.speech.grammar import normalize_words
 from appliance.speech.pipeline import SpeechPipeline
 
 DEFAULT_MANIFEST = Path("out/speech_evalset/tune/manifest.csv")
@@ -70,9 +71,9 @@ def kind_of(wait_ms: float, decodings: list[tuple[Any, tuple[str, ...]]], wake: 
         return "no pause decoding"
     result, reading = decodings[-1]
     after = list(reading[reading.index(wake) + 1:]) if wake in reading else []
-    if [w for w in after if w != "<other>"]:
+    if [w for w in after if w != OTHER_TOKEN]:
         return "decoded late"
-    words = result.text.lower().replace(",", " ").replace(".", " ").split()
+    words = normalize_words(result.text)
     said_more = wake in words and words.index(wake) < len(words) - 1
     if said_more and result.avg_logprob < MIN_AVG_LOGPROB_EARLY:
         return "sure-command rule"

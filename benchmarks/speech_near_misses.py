@@ -40,10 +40,10 @@ from appliance.speech.evalset import (
     Voice,
     _mix,
     _place,
-    _to_int16,
     active_power,
     make_noise,
     synthesize,
+    to_int16_at_peak,
 )
 from appliance.speech.pipeline import SpeechPipeline
 
@@ -79,7 +79,7 @@ def fired_by_speech(pipeline: SpeechPipeline, speech: np.ndarray, tmp: Path,
         audio = _mix(audio, make_noise(kind, len(audio), rng, tmp), snr_db,
                      active_power(speech))
     pipeline.reset()
-    return [e.intent for e in pipeline.process(split_frames(_to_int16(audio)))
+    return [e.intent for e in pipeline.process(split_frames(to_int16_at_peak(audio)))
             if e.intent is not None]
 
 

@@ -30,10 +30,10 @@ from appliance.speech.evalset import (
     TUNE_NOISES,
     TUNE_VOICES,
     _mix,
-    _to_int16,
     active_power,
     make_noise,
     synthesize,
+    to_int16_at_peak,
 )
 from appliance.speech.pipeline import SpeechPipeline
 
@@ -57,8 +57,8 @@ def build_cases(voices, noises, snr_db: float, seed: int = 3):
                     noise = make_noise(noises[k % len(noises)], len(clean), rng, tmp)
                     step = noise.copy()
                     step[: int(QUIET_S * SAMPLE_RATE_HZ)] *= 0.01  # quiet room: -40 dB
-                    change = _to_int16(_mix(clean, step, snr_db, power))
-                    steady = _to_int16(_mix(clean, noise, snr_db, power))
+                    change = to_int16_at_peak(_mix(clean, step, snr_db, power))
+                    steady = to_int16_at_peak(_mix(clean, noise, snr_db, power))
                     cases.append((delay, PHRASE_INTENT[phrase], change, steady))
     return cases
 

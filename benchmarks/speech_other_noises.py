@@ -38,8 +38,8 @@ import numpy as np
 from speech_near_misses import pipeline_on_one_core
 from speech_recording_conditions import VariantTally, evalset_arguments, split_manifests
 
-from appliance.speech.capture import SAMPLE_RATE_HZ, read_wav, to_pcm16, write_wav
-from appliance.speech.evalset import active_power
+from appliance.speech.capture import SAMPLE_RATE_HZ, read_wav, write_wav
+from appliance.speech.evalset import active_power, to_int16_at_peak
 from appliance.speech.evaluation import ManifestRow, read_manifest
 from appliance.speech.evaluation_runner import FileEvaluator
 from appliance.speech.household_noise import NOISES, normalized
@@ -48,12 +48,6 @@ NOISE_ALONE_S = 4.0
 NOISE_ALONE_FILES = 6  # per noise and split
 SNRS_DB = (10.0, 5.0)
 VARIANTS = ["unchanged", *(f"{k}_{s:g}dB" for k in NOISES for s in SNRS_DB)]
-
-
-def _peak_half(x: np.ndarray) -> np.ndarray:
-    """Peaks at -6 dBFS, as the eval set writes every file."""
-    m = np.abs(x).max()
-    return to_pcm16(x * (0.5 * 32767 / m if m > 0 else 1.0))
 
 
 def _rng(variant: str, name: str) -> np.random.Generator:
@@ -67,7 +61,7 @@ def mixed(row: ManifestRow, kind: str, snr_db: float, out: Path) -> ManifestRow:
     noise = normalized(NOISES[kind](len(clean), _rng(f"{kind}{snr_db:g}", row.wav.name)))
     gain = np.sqrt(active_power(clean) / 10 ** (snr_db / 10))
     dst = out / row.wav.name
-    write_wav(dst, _peak_half(clean + gain * noise))
+    write_wav(dst, to_int16_at_peak(clean + gain * noise))
     return ManifestRow(dst, row.transcript, row.intent, row.condition, row.speech_end_s,
                        row.voice)
 
@@ -78,7 +72,7 @@ def noise_alone(kind: str, split: str, out: Path) -> list[ManifestRow]:
     for i in range(NOISE_ALONE_FILES):
         x = normalized(NOISES[kind](int(NOISE_ALONE_S * SAMPLE_RATE_HZ), _rng(kind, f"{split}{i}")))
         dst = out / f"{kind}-alone-{i}.wav"
-        write_wav(dst, to_pcm16(0.3 * 32767 / (np.abs(x).max() + 1e-12) * x))
+        write_wav(dst, to_int16_at_peak(x, 0.3))  # as the eval set's noise-only files
         rows.append(ManifestRow(dst, "", None, "noise_alone"))
     return rows
 

@@ -208,7 +208,9 @@ def _mix(clean: np.ndarray, noise: np.ndarray, snr_db: float, speech_power: floa
     return clean + gain * noise[: len(clean)]
 
 
-def _to_int16(x: np.ndarray, peak: float = 0.5) -> np.ndarray:
+def to_int16_at_peak(x: np.ndarray, peak: float = 0.5) -> np.ndarray:
+    """Scaled so its peak is ``peak`` of full scale (-6 dBFS by default), as every file of
+    the eval set is written."""
     m = np.abs(x).max()
     scale = peak * 32767 / m if m > 0 else 1.0
     return to_pcm16(x * scale)
@@ -230,14 +232,14 @@ def generate_items(
                 power = active_power(speech)
                 clean, end_s = _place(speech, 0.5, 0.6)
                 base = f"{voice.label}-cmd{i:02d}"
-                yield Item(f"{base}-clean", text, intent, "clean", _to_int16(clean), end_s,
+                yield Item(f"{base}-clean", text, intent, "clean", to_int16_at_peak(clean), end_s,
                            voice.label)
                 # Each command once per noise at one SNR (rotating), to keep the set small.
                 for k, noise in enumerate(noises):
                     snr = snrs_db[(i + k) % len(snrs_db)]
                     n = make_noise(noise, len(clean), rng, tmp)
                     yield Item(f"{base}-{noise}{snr:g}", text, intent, f"{noise}_{snr:g}dB",
-                               _to_int16(_mix(clean, n, snr, power)), end_s, voice.label)
+                               to_int16_at_peak(_mix(clean, n, snr, power)), end_s, voice.label)
                 if i % 2 == 0:
                     # Quiet, then noise starts; the command follows within 2 s.
                     delay_s = (0.3, 0.8, 1.5)[(i // 2) % 3]
@@ -247,7 +249,7 @@ def generate_items(
                     n = make_noise(noise, len(placed), rng, tmp)
                     n[: int(quiet_s * SAMPLE_RATE_HZ)] *= 0.01
                     yield Item(f"{base}-change", text, intent, "noise_change_10dB",
-                               _to_int16(_mix(placed, n, 10.0, power)), end_s2, voice.label)
+                               to_int16_at_peak(_mix(placed, n, 10.0, power)), end_s2, voice.label)
             for j, text in enumerate(DISTRACTORS if not small else DISTRACTORS[::2]):
                 speech = synthesize(voice, text, tmp)
                 clean, _ = _place(speech, 0.5, 0.6)
@@ -256,19 +258,19 @@ def generate_items(
                              active_power(speech)) if j % 2 else clean
                 cond = "distractor_speech"
                 yield Item(f"{voice.label}-distractor{j:02d}", text, "none", cond,
-                           _to_int16(mixed), None, voice.label)
+                           to_int16_at_peak(mixed), None, voice.label)
             for j, text in enumerate(NEAR_MISSES if not small else NEAR_MISSES[::2]):
                 speech = synthesize(voice, text, tmp)
                 clean, _ = _place(speech, 0.5, 0.6)
                 yield Item(f"{voice.label}-nearmiss{j:02d}", text, "none",
-                           "distractor_after_wake", _to_int16(clean), None, voice.label)
+                           "distractor_after_wake", to_int16_at_peak(clean), None, voice.label)
         # Non-speech: silence, pure noise, white noise, clipping, DC offset.
         n_samples = 3 * SAMPLE_RATE_HZ
         yield Item("silence", "", "none", "distractor_nonspeech",
                    np.zeros(n_samples, np.int16), None)
         for noise in noises:
             yield Item(f"noise-{noise}", "", "none", "distractor_nonspeech",
-                       _to_int16(make_noise(noise, n_samples, rng, tmp), 0.3), None)
+                       to_int16_at_peak(make_noise(noise, n_samples, rng, tmp), 0.3), None)
 
 
 def write_set(out_dir: Path, items: Iterator[Item]) -> Path:
