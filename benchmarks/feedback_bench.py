@@ -192,11 +192,11 @@ def bench_loop(blocks: int = 10, per_block: int = 40) -> None:
 
 
 def _rows(split: str, conditions: set[str], intents_only: bool = False):  # type: ignore[no-untyped-def]
+    from evalset_files import require_manifest
+
     from appliance.speech.evaluation import read_manifest
 
-    manifest = ROOT / "out" / "speech_evalset" / split / "manifest.csv"
-    if not manifest.is_file():
-        raise SystemExit(f"{manifest}: missing; run `make speech-evalset`")
+    manifest = require_manifest(ROOT / "out" / "speech_evalset" / split / "manifest.csv")
     rows = [r for r in read_manifest(manifest) if r.condition in conditions]
     return [r for r in rows if r.intent is not None] if intents_only else rows
 

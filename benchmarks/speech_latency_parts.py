@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+from evalset_files import require_manifest
 from machine_info import describe_machine
 
 from appliance.speech.capture import read_wav, split_frames
@@ -85,11 +86,7 @@ def main() -> int:
     ap.add_argument("--manifest", type=Path, default=DEFAULT_MANIFEST)
     ap.add_argument("--limit", type=int, default=0, help="at most N files (0: all)")
     args = ap.parse_args()
-    if not args.manifest.is_file():
-        print(f"no manifest at {args.manifest}: run `make speech-evalset` first",
-              file=sys.stderr)
-        return 2
-    rows = [r for r in read_manifest(args.manifest) if r.intent is not None]
+    rows = [r for r in read_manifest(require_manifest(args.manifest)) if r.intent is not None]
     if args.limit:
         rows = rows[:args.limit]
     print(describe_machine())

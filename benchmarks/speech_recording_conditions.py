@@ -31,6 +31,7 @@ import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from evalset_files import require_manifest
 from speech_near_misses import pipeline_on_one_core
 
 from appliance.speech.evaluation import ManifestRow, Summary, TrialResult, read_manifest
@@ -98,8 +99,7 @@ def split_manifests(args: argparse.Namespace) -> dict[str, Path]:
     splits = ("tune", "heldout") if args.split == "both" else (args.split,)
     manifests = {s: args.evalset / s / "manifest.csv" for s in splits}
     for split, path in manifests.items():
-        if not path.exists():
-            raise SystemExit(f"{path} not found: make speech-evalset (the {split} split)")
+        require_manifest(path, f"the {split} split")
     return manifests
 
 

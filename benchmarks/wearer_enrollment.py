@@ -28,6 +28,7 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+from evalset_files import require_manifest
 from machine_info import describe_machine
 from service_environment import voice_service_environment
 
@@ -146,11 +147,7 @@ def main() -> int:
     evalset = args.evalset or Path("out/speech_evalset") / args.split
     takes_root = args.takes_dir or Path(
         "out/enroll_takes" if args.split == "heldout" else "out/enroll_takes_tune")
-    manifest = evalset / "manifest.csv"
-    if not manifest.is_file():
-        print(f"no evaluation set at {manifest}: make speech-evalset", file=sys.stderr)
-        return 2
-    rows = read_manifest(manifest)
+    rows = read_manifest(require_manifest(evalset / "manifest.csv"))
     wanted = [v for v in args.voices.split(",") if v]
     results = {}
     print(f"enrollment script: {len(enrollment_script(3))} steps; the wearer's time with the "

@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+from evalset_files import require_manifest
 from machine_info import describe_machine
 
 from appliance.speech.capture import read_wav, split_frames
@@ -63,10 +64,7 @@ def main() -> int:
     ap.add_argument("--threads", default="1,2")
     ap.add_argument("--limit", type=int, default=0, help="at most N files (0: all)")
     args = ap.parse_args()
-    if not args.manifest.is_file():
-        print(f"no manifest at {args.manifest}: run `make speech-evalset` first",
-              file=sys.stderr)
-        return 2
+    require_manifest(args.manifest)
     counts = [int(t) for t in args.threads.split(",")]
     wanted = set(args.conditions.split(","))
     rows = [r for r in read_manifest(args.manifest) if r.condition in wanted]
