@@ -62,10 +62,10 @@ def device_format(sd: Any, device: int | str | None, name: str = "", kind: str =
     """(rate, channels) to open ``device`` with in the direction ``kind`` ("input" or
     "output"): ``rate_hz`` (16 kHz, the pipeline's and the prompts' rate) mono when it takes
     that (most USB headsets do), else its own rate and up to two channels, for the caller to
-    mix and resample. A headset opened by name is
-    opened as the hardware device, without ALSA's converting plug, and some only record or
-    play at 44.1 or 48 kHz, or only in stereo: without this the voice process would retry the
-    microphone forever, play no feedback, and enrollment would fail at its first prompt.
+    mix and resample. A headset opened by name is opened as the hardware device, without
+    ALSA's converting plug, and some only record or play at 44.1 or 48 kHz, or only in
+    stereo: without this the voice process would retry the microphone forever, play no
+    feedback, and enrollment would fail at its first prompt.
     The device's own report is untrusted: a rate that is no plausible number is refused."""
     if kind not in ("input", "output"):
         raise ValueError(f"kind must be 'input' or 'output', not {kind!r}")
