@@ -18,11 +18,12 @@ from __future__ import annotations
 import csv
 import math
 import sys
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TextIO
 
+from appliance.speech.edit_distance import edit_distance
 from appliance.speech.grammar import normalize_words
 
 INTENT_LABELS = ("maintain", "stand", "sit", "stop", "walk", "slow_down", "speed_up", "none")
@@ -97,24 +98,6 @@ def read_manifest(path: str | Path) -> list[ManifestRow]:
     if not rows:
         raise ManifestError(f"{p}: no rows")
     return rows
-
-
-def edit_distance(ref: Sequence[str], hyp: Sequence[str]) -> int:
-    """Levenshtein distance of two sequences (words for WER; phones in phonetic_match)."""
-    return edit_distance_rows(list(range(len(hyp) + 1)), ref, hyp)[-1]
-
-
-def edit_distance_rows(prev: list[int], ref: Sequence[str], hyp: Sequence[str],
-                       done: int = 0) -> list[int]:
-    """The last row of the distance table after ``ref``, continued from ``prev``, the row
-    after ``done`` items of the reference: so a reference that goes on in several ways
-    (phonetic_match: a phrase, then each filler) shares the rows of its common start."""
-    for i, r in enumerate(ref, done + 1):
-        cur = [i] + [0] * len(hyp)
-        for j, h in enumerate(hyp, 1):
-            cur[j] = min(prev[j] + 1, cur[j - 1] + 1, prev[j - 1] + (r != h))
-        prev = cur
-    return prev
 
 
 @dataclass

@@ -12,8 +12,8 @@ is among the words themselves.
 
 Why hand-written: the lookup is a binary search in the memory-mapped dictionary (sorted by
 word) rather than a dict of its 135 000 words, which would cost the voice process about 20 MB
-for the handful of words an utterance has. The distance is the evaluation's word edit
-distance (``evaluation.edit_distance``), over phones.
+for the handful of words an utterance has. The distance is the one the evaluation's WER uses
+(``edit_distance``), over phones.
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ import os
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 
-from appliance.speech.evaluation import edit_distance, edit_distance_rows
+from appliance.speech.edit_distance import edit_distance, edit_distance_rows
 
 #: A phrase is the nearest only when at most this share of its phones must change (1 in 4:
 #: "haul" for "halt"), and the nearest phrase of any other intent is MIN_MARGIN farther.

@@ -7,12 +7,12 @@ from pathlib import Path
 import pytest
 from speech_helpers import DEMO_DIR
 
+from appliance.speech.edit_distance import edit_distance
 from appliance.speech.evaluation import (
     ManifestError,
     ManifestRow,
     Summary,
     TrialResult,
-    edit_distance,
     percentile,
     read_manifest,
 )

@@ -9,8 +9,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from appliance.speech.edit_distance import edit_distance
 from appliance.speech.engine_whisper import OTHER_TOKEN, WhisperRecognizer
-from appliance.speech.evaluation import edit_distance
 from appliance.speech.grammar import CommandVocabulary
 from appliance.speech.nlu import default_dataset_path, load_dataset
 from appliance.speech.phonetic_match import (

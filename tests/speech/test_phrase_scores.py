@@ -11,12 +11,12 @@ import numpy as np
 import pytest
 
 from appliance.speech.capture import read_wav
+from appliance.speech.edit_distance import edit_distance
 from appliance.speech.engine_whisper import (
     PHRASE_SCORE_MIN_LOGPROB,
     PHRASE_SCORE_MIN_MARGIN,
     WhisperRecognizer,
 )
-from appliance.speech.evaluation import edit_distance
 from appliance.speech.grammar import CommandVocabulary
 from appliance.speech.phonetic_match import (
     PhraseMatcher,

@@ -1,0 +1,59 @@
+"""The voice process's modules do not load the evaluation side of ``appliance.speech``.
+
+What runs on the device (capture, endpointing, the engines, the reading by sound) and what
+generates, scores and trains (eval sets, WER/IER tables, synthetic noises, training) share
+the package; this keeps the first from quietly depending on the second. Checked in a fresh
+interpreter, because this test process has imported everything already.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+DEVICE_MODULES = (
+    "appliance.runtime.voice_process",
+    "appliance.speech.pipeline",
+    "appliance.speech.engine_whisper",
+    "appliance.speech.engine_pocketsphinx",
+    "appliance.speech.engine_embedding",
+    "appliance.speech.engine_vosk",
+    "appliance.speech.phonetic_match",
+    "appliance.speech.microphone",
+    "appliance.speech.wearer_profile",
+)
+OFFLINE_MODULES = (
+    "appliance.speech.evaluation",
+    "appliance.speech.evaluation_runner",
+    "appliance.speech.evalset",
+    "appliance.speech.household_noise",
+    "appliance.speech.walking_noise",
+    "appliance.speech.training",
+)
+
+
+def test_device_modules_import_no_evaluation_module():
+    code = (
+        "import importlib, json, sys\n"
+        f"for m in {DEVICE_MODULES!r}: importlib.import_module(m)\n"
+        "print(json.dumps(sorted(sys.modules)))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True, timeout=120)
+    loaded = set(json.loads(out.stdout))
+    assert set(DEVICE_MODULES) <= loaded  # the check itself ran
+    assert not loaded & set(OFFLINE_MODULES), sorted(loaded & set(OFFLINE_MODULES))
+
+
+def test_the_check_sees_an_evaluation_module_when_one_is_loaded():
+    # The same probe over a module that does load the evaluation (its runner): the test
+    # above reads the fresh interpreter's modules, it does not pass by not looking.
+    code = (
+        "import importlib, json, sys\n"
+        "importlib.import_module('appliance.speech.evaluation_runner')\n"
+        "print(json.dumps(sorted(sys.modules)))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True, timeout=120)
+    assert "appliance.speech.evaluation" in set(json.loads(out.stdout))
