@@ -11,7 +11,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from appliance.speech.recognizer import ENGINES
+from appliance.speech.engines import ENGINES
 
 
 def _add_common(p: argparse.ArgumentParser) -> None:

@@ -13,7 +13,8 @@ from typing import Any
 
 from appliance.settings import ConfigError, Section, load_toml
 from appliance.speech.endpoint import EndpointConfig
-from appliance.speech.recognizer import ENGINES, PocketsphinxSettings
+from appliance.speech.engines import ENGINES
+from appliance.speech.recognizer import PocketsphinxSettings
 
 SHIPPED_CONFIG_PATH = Path(__file__).resolve().parents[2] / "config" / "exovoice.toml"
 NLU_ENGINES = ("builtin", "snips")

@@ -39,10 +39,11 @@ from appliance.speech.config import SpeechConfig, load_speech_config
 from appliance.speech.denoise import DenoisedFrame, RnnoiseDenoiser
 from appliance.speech.echo_gate import SUPPRESSED_GAIN, EchoGate
 from appliance.speech.endpoint import Endpointer, EndpointEvent
+from appliance.speech.engines import create_recognizer
 from appliance.speech.events import Publisher, Timings, UtteranceEvent
 from appliance.speech.grammar import CommandVocabulary
 from appliance.speech.noise_change import NoiseChangeDetector
-from appliance.speech.recognizer import EngineUnavailable, Recognizer, create_recognizer
+from appliance.speech.recognizer import EngineUnavailable, Recognizer
 from appliance.speech.vad import NoiseFloorGate, frame_level_db
 from appliance.speech.wake_word import WakeWordGate
 

@@ -57,3 +57,31 @@ def test_the_check_sees_an_evaluation_module_when_one_is_loaded():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True, timeout=120)
     assert "appliance.speech.evaluation" in set(json.loads(out.stdout))
+
+
+ENGINE_MODULES = (
+    "appliance.speech.engine_whisper",
+    "appliance.speech.engine_pocketsphinx",
+    "appliance.speech.engine_embedding",
+    "appliance.speech.engine_fusion",
+    "appliance.speech.engine_vosk",
+)
+
+
+def test_no_engine_imports_the_registry_or_another_engine():
+    # The registry (engines.py) imports the engines; an engine importing it back, or another
+    # engine, would make the import order matter again (and load every engine's libraries).
+    # engine_fusion is PocketSphinx with the embedding model as a second opinion: it builds
+    # on both.
+    allowed = {"appliance.speech.engine_fusion": {"appliance.speech.engine_pocketsphinx",
+                                                  "appliance.speech.engine_embedding"}}
+    for module in ENGINE_MODULES:
+        code = (f"import importlib, json, sys\nimportlib.import_module({module!r})\n"
+                "print(json.dumps(sorted(sys.modules)))\n")
+        out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                             check=True, timeout=120)
+        loaded = set(json.loads(out.stdout))
+        assert module in loaded
+        assert "appliance.speech.engines" not in loaded, module
+        others = (set(ENGINE_MODULES) - {module} - allowed.get(module, set())) & loaded
+        assert not others, (module, sorted(others))

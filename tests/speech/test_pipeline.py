@@ -171,7 +171,7 @@ import dataclasses, json, sys
 from appliance.speech.events import ListPublisher
 from appliance.speech.capture import WavFileSource
 from appliance.speech.pipeline import SpeechPipeline
-from appliance.speech.recognizer import create_recognizer
+from appliance.speech.engines import create_recognizer
 base = SpeechPipeline.from_config(engine="pocketsphinx")
 out = {}
 for tail in (0.0, 0.2):
