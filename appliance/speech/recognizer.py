@@ -4,8 +4,10 @@ An engine is streaming: ``start`` an utterance, ``feed`` 10 ms frames as the end
 releases them (so decoding overlaps speech and only a short finalisation remains after the end
 of speech), ask for a ``partial`` hypothesis (the endpointer's adaptive hangover), ``finish``.
 The engines import this module; the registry that builds them (``engines.py``) imports them,
-lazily, so no engine imports another or the registry.
+lazily, so no engine imports the registry (only ``engine_fusion``, made of two others,
+imports engines).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
