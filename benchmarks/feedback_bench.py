@@ -194,7 +194,7 @@ def bench_loop(blocks: int = 10, per_block: int = 40) -> None:
 def _rows(split: str, conditions: set[str], intents_only: bool = False):  # type: ignore[no-untyped-def]
     from evalset_files import require_manifest
 
-    from appliance.speech.evaluation import read_manifest
+    from appliance.speech.evaluation.scoring import read_manifest
 
     manifest = require_manifest(ROOT / "out" / "speech_evalset" / split / "manifest.csv")
     rows = [r for r in read_manifest(manifest) if r.condition in conditions]
@@ -204,8 +204,8 @@ def _rows(split: str, conditions: set[str], intents_only: bool = False):  # type
 def bench_recognition(split: str, leak_db: float) -> None:
     from appliance.feedback.config import load_feedback_config
     from appliance.feedback.prompt_bank import load_prompt_bank
-    from appliance.speech.evaluation import evaluate
-    from appliance.speech.evaluation_runner import FileEvaluator
+    from appliance.speech.evaluation.runner import FileEvaluator
+    from appliance.speech.evaluation.scoring import evaluate
     from appliance.speech.pipeline import SpeechPipeline
 
     rows = _rows(split, {"clean", "fan_5dB", "distractor_speech", "distractor_nonspeech"})

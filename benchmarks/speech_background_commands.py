@@ -27,7 +27,7 @@ import numpy as np
 from speech_near_misses import add_common_arguments, pipeline_on_one_core, selected_splits
 
 from appliance.speech.capture import SAMPLE_RATE_HZ, split_frames
-from appliance.speech.evalset import BABBLE_SENTENCES, active_power, synthesize
+from appliance.speech.evaluation.evalset import BABBLE_SENTENCES, active_power, synthesize
 from appliance.speech.pipeline import SpeechPipeline
 from appliance.speech.tts import Voice
 

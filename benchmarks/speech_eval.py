@@ -23,7 +23,7 @@ from pathlib import Path
 
 from service_environment import voice_service_environment
 
-from appliance.speech.evalset import (
+from appliance.speech.evaluation.evalset import (
     HELDOUT_NOISES,
     HELDOUT_VOICES,
     TUNE_NOISES,
@@ -31,14 +31,14 @@ from appliance.speech.evalset import (
     generate_items,
     write_set,
 )
-from appliance.speech.evaluation import (
+from appliance.speech.evaluation.runner import FileEvaluator
+from appliance.speech.evaluation.scoring import (
     Summary,
     evaluate,
     format_table,
     per_voice,
     read_manifest,
 )
-from appliance.speech.evaluation_runner import FileEvaluator
 from appliance.speech.pipeline import SpeechPipeline
 from appliance.speech.recognizer import EngineUnavailable
 

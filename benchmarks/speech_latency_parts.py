@@ -36,7 +36,7 @@ from machine_info import describe_machine
 
 from appliance.speech.capture import read_wav, split_frames
 from appliance.speech.engine_whisper import MIN_AVG_LOGPROB_EARLY, OTHER_TOKEN
-from appliance.speech.evaluation import read_manifest
+from appliance.speech.evaluation.scoring import read_manifest
 from appliance.speech.grammar import normalize_words
 from appliance.speech.pipeline import SpeechPipeline
 

@@ -32,7 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from appliance.speech.capture import split_frames
-from appliance.speech.evalset import (
+from appliance.speech.evaluation.evalset import (
     HELDOUT_VOICES,
     MORE_NEAR_MISSES,
     NEAR_MISSES,

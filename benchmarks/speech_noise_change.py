@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from appliance.speech.capture import SAMPLE_RATE_HZ, split_frames
-from appliance.speech.evalset import (
+from appliance.speech.evaluation.evalset import (
     HELDOUT_NOISES,
     HELDOUT_VOICES,
     PAPER_PHRASES,

@@ -39,10 +39,10 @@ from speech_near_misses import pipeline_on_one_core
 from speech_recording_conditions import VariantTally, evalset_arguments, split_manifests
 
 from appliance.speech.capture import SAMPLE_RATE_HZ, read_wav, write_wav
-from appliance.speech.evalset import active_power, to_int16_at_peak
-from appliance.speech.evaluation import ManifestRow, read_manifest
-from appliance.speech.evaluation_runner import FileEvaluator
-from appliance.speech.household_noise import NOISES, normalized
+from appliance.speech.evaluation.evalset import active_power, to_int16_at_peak
+from appliance.speech.evaluation.household_noise import NOISES, normalized
+from appliance.speech.evaluation.runner import FileEvaluator
+from appliance.speech.evaluation.scoring import ManifestRow, read_manifest
 
 NOISE_ALONE_S = 4.0
 NOISE_ALONE_FILES = 6  # per noise and split

@@ -25,7 +25,7 @@ from speech_near_misses import (
     selected_splits,
 )
 
-from appliance.speech.evalset import OTHER_PHRASINGS
+from appliance.speech.evaluation.evalset import OTHER_PHRASINGS
 
 
 def main() -> int:

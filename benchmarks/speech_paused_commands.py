@@ -34,7 +34,7 @@ from speech_near_misses import (
 )
 
 from appliance.speech.capture import SAMPLE_RATE_HZ
-from appliance.speech.evalset import active_power, synthesize
+from appliance.speech.evaluation.evalset import active_power, synthesize
 from appliance.speech.tts import Voice
 
 #: The first phrase of each intent in the paper's list: what a wearer is taught to say.

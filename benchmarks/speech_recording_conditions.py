@@ -34,8 +34,8 @@ from pathlib import Path
 from evalset_files import require_manifest
 from speech_near_misses import pipeline_on_one_core
 
-from appliance.speech.evaluation import ManifestRow, Summary, TrialResult, read_manifest
-from appliance.speech.evaluation_runner import FileEvaluator
+from appliance.speech.evaluation.runner import FileEvaluator
+from appliance.speech.evaluation.scoring import ManifestRow, Summary, TrialResult, read_manifest
 
 #: name -> (sox effect arguments, factor on the speech's end time)
 VARIANTS: dict[str, tuple[tuple[str, ...], float]] = {

@@ -5,8 +5,8 @@ over six geared motors whining with every step, and the eval set has no such noi
 and hum are steady and its babble is speech. This takes a split's clean commands of those
 four intents and its distractors (with and without the wake word), puts 2.5 s of walking
 before each (the gate's noise floor has learnt the motors by then, as it would have after a
-few steps) and mixes in the model of ``appliance.speech.walking_noise``, driven by the gait
-the motion process plays: at 20, 10 and 5 dB SNR at the shipped pace, and at 10 dB two
+few steps) and mixes in the model of ``appliance.speech.evaluation.walking_noise``, driven
+by the gait the motion process plays: at 20, 10 and 5 dB SNR at the shipped pace, and at 10 dB two
 "speed up"s faster. It also plays the motors alone (8 s, six starts, both paces), which must
 fire nothing.
 
@@ -34,10 +34,10 @@ from speech_near_misses import pipeline_on_one_core
 from speech_recording_conditions import VariantTally, evalset_arguments, split_manifests
 
 from appliance.speech.capture import SAMPLE_RATE_HZ, read_wav, write_wav
-from appliance.speech.evalset import active_power
-from appliance.speech.evaluation import ManifestRow, read_manifest
-from appliance.speech.evaluation_runner import FileEvaluator
-from appliance.speech.walking_noise import Gait, steady_gait, walking_noise
+from appliance.speech.evaluation.evalset import active_power
+from appliance.speech.evaluation.runner import FileEvaluator
+from appliance.speech.evaluation.scoring import ManifestRow, read_manifest
+from appliance.speech.evaluation.walking_noise import Gait, steady_gait, walking_noise
 
 WALKING_INTENTS = ("stop", "slow_down", "speed_up", "maintain")
 LEAD_S = 2.5  # walking before the file's own 0.5 s of lead-in

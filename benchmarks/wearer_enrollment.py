@@ -35,9 +35,9 @@ from service_environment import voice_service_environment
 from appliance.speech.enrollment import FolderTakes, enrollment_script, run_session
 from appliance.speech.enrollment_headset import WINDOW_S, enrollment_phrases
 from appliance.speech.enrollment_synth import parse_voice, write_synthetic_takes
-from appliance.speech.evalset import HELDOUT_VOICES, TUNE_VOICES
-from appliance.speech.evaluation import evaluate, read_manifest
-from appliance.speech.evaluation_runner import FileEvaluator
+from appliance.speech.evaluation.evalset import HELDOUT_VOICES, TUNE_VOICES
+from appliance.speech.evaluation.runner import FileEvaluator
+from appliance.speech.evaluation.scoring import evaluate, read_manifest
 from appliance.speech.pipeline import SpeechPipeline
 from appliance.speech.wearer_cli import generic_judge, pipeline_judge
 from appliance.speech.wearer_enroll import (

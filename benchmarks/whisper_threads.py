@@ -28,7 +28,7 @@ from machine_info import describe_machine
 
 from appliance.speech.capture import read_wav, split_frames
 from appliance.speech.config import load_speech_config
-from appliance.speech.evaluation import read_manifest
+from appliance.speech.evaluation.scoring import read_manifest
 from appliance.speech.pipeline import SpeechPipeline
 
 DEFAULT_MANIFEST = Path("out/speech_evalset/tune/manifest.csv")

@@ -10,8 +10,8 @@ speech-test: $(STAMP)
 	$(PY) -m pytest -q tests/speech
 
 speech-evalset: $(STAMP)
-	$(PY) -m appliance.speech.evalset out/speech_evalset/tune --split tune
-	$(PY) -m appliance.speech.evalset out/speech_evalset/heldout --split heldout
+	$(PY) -m appliance.speech.evaluation.evalset out/speech_evalset/tune --split tune
+	$(PY) -m appliance.speech.evaluation.evalset out/speech_evalset/heldout --split heldout
 
 speech-bench: $(STAMP)
 	$(PY) benchmarks/speech_eval.py
@@ -55,5 +55,5 @@ voice-bank: $(STAMP)
 
 wearer-bench: $(STAMP)
 	test -f out/speech_evalset/heldout/manifest.csv || \
-		$(PY) -m appliance.speech.evalset out/speech_evalset/heldout --split heldout
+		$(PY) -m appliance.speech.evaluation.evalset out/speech_evalset/heldout --split heldout
 	$(PY) benchmarks/wearer_enrollment.py --json out/wearer_bench.json

@@ -34,7 +34,7 @@ def register(subparsers: Any) -> None:
     p.add_argument("--no-denoise", action="store_true", help="recognise the raw audio")
     p.set_defaults(func=cmd_transcribe)
 
-    from appliance.speech.evaluation import MANIFEST_FORMAT
+    from appliance.speech.evaluation.scoring import MANIFEST_FORMAT
 
     p = subparsers.add_parser(
         "eval-speech", help="WER/IER/false activations/latency/RTF",
@@ -132,7 +132,8 @@ def cmd_transcribe(args: argparse.Namespace) -> int:
 def cmd_eval_speech(args: argparse.Namespace) -> int:
     from appliance.cli import CommandError
     from appliance.speech.capture import AudioReadError
-    from appliance.speech.evaluation import (
+    from appliance.speech.evaluation.runner import FileEvaluator
+    from appliance.speech.evaluation.scoring import (
         ManifestError,
         ProgressBar,
         det_points,
@@ -143,7 +144,6 @@ def cmd_eval_speech(args: argparse.Namespace) -> int:
         plot_det,
         read_manifest,
     )
-    from appliance.speech.evaluation_runner import FileEvaluator
 
     try:
         rows = read_manifest(args.manifest)

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from appliance.speech.capture import write_wav
-from appliance.speech.evaluation import ManifestRow, TrialResult, det_points
+from appliance.speech.evaluation.scoring import ManifestRow, TrialResult, det_points
 from tests.speech.speech_helpers import DEMO_DIR
 
 

@@ -1,8 +1,9 @@
-"""The voice process's modules do not load the evaluation side of ``appliance.speech``.
+"""The voice process's modules do not load the evaluation or training side of ``appliance.speech``.
 
-What runs on the device (capture, endpointing, the engines, the reading by sound) and what
-generates, scores and trains (eval sets, WER/IER tables, synthetic noises, training) share
-the package; this keeps the first from quietly depending on the second. Checked in a fresh
+What runs on the device (capture, endpointing, the engines, the reading by sound) lives in
+``appliance.speech``; what generates, scores and trains (eval sets, WER/IER tables, synthetic
+noises, training) in its subpackages ``evaluation`` and ``training``. This keeps the first from
+quietly depending on the second. Checked in a fresh
 interpreter, because this test process has imported everything already.
 """
 
@@ -23,14 +24,13 @@ DEVICE_MODULES = (
     "appliance.speech.microphone",
     "appliance.speech.wearer_profile",
 )
-OFFLINE_MODULES = (
-    "appliance.speech.evaluation",
-    "appliance.speech.evaluation_runner",
-    "appliance.speech.evalset",
-    "appliance.speech.household_noise",
-    "appliance.speech.walking_noise",
-    "appliance.speech.training",
-)
+#: Packages whose modules generate, score or train, and never run in the voice process.
+OFFLINE_PACKAGES = ("appliance.speech.evaluation", "appliance.speech.training")
+
+
+def offline(loaded: set[str]) -> list[str]:
+    return sorted(m for m in loaded
+                  if any(m == p or m.startswith(p + ".") for p in OFFLINE_PACKAGES))
 
 
 def test_device_modules_import_no_evaluation_module():
@@ -43,7 +43,7 @@ def test_device_modules_import_no_evaluation_module():
                          check=True, timeout=120)
     loaded = set(json.loads(out.stdout))
     assert set(DEVICE_MODULES) <= loaded  # the check itself ran
-    assert not loaded & set(OFFLINE_MODULES), sorted(loaded & set(OFFLINE_MODULES))
+    assert not offline(loaded), offline(loaded)
 
 
 def test_the_check_sees_an_evaluation_module_when_one_is_loaded():
@@ -51,12 +51,12 @@ def test_the_check_sees_an_evaluation_module_when_one_is_loaded():
     # above reads the fresh interpreter's modules, it does not pass by not looking.
     code = (
         "import importlib, json, sys\n"
-        "importlib.import_module('appliance.speech.evaluation_runner')\n"
+        "importlib.import_module('appliance.speech.evaluation.runner')\n"
         "print(json.dumps(sorted(sys.modules)))\n"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True, timeout=120)
-    assert "appliance.speech.evaluation" in set(json.loads(out.stdout))
+    assert "appliance.speech.evaluation.scoring" in offline(set(json.loads(out.stdout)))
 
 
 ENGINE_MODULES = (

@@ -8,7 +8,7 @@ import pytest
 from speech_helpers import DEMO_DIR
 
 from appliance.speech.edit_distance import edit_distance
-from appliance.speech.evaluation import (
+from appliance.speech.evaluation.scoring import (
     ManifestError,
     ManifestRow,
     Summary,
@@ -97,7 +97,7 @@ def test_cli_unreadable_wav_is_one_line_nonzero(tmp_path):
 
 
 def test_table_prints_the_totals_once() -> None:
-    from appliance.speech.evaluation import Summary, format_table
+    from appliance.speech.evaluation.scoring import Summary, format_table
 
     one = format_table(Summary(), {"(none)": Summary()})
     assert one.count("\n") == 2 and "total" not in one
@@ -106,7 +106,7 @@ def test_table_prints_the_totals_once() -> None:
 
 
 def test_manifest_format_is_in_the_help_and_the_docs() -> None:
-    from appliance.speech.evaluation import MANIFEST_FORMAT
+    from appliance.speech.evaluation.scoring import MANIFEST_FORMAT
 
     out = subprocess.run([sys.executable, "-m", "appliance.cli", "eval-speech", "--help"],
                          capture_output=True, text=True, check=True).stdout

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from appliance.speech.capture import SAMPLE_RATE_HZ
-from appliance.speech.household_noise import NOISES, normalized
+from appliance.speech.evaluation.household_noise import NOISES, normalized
 
 N = 4 * SAMPLE_RATE_HZ
 

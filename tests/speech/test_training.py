@@ -11,8 +11,8 @@ import shutil
 import numpy as np
 import pytest
 
-from appliance.speech import evalset
 from appliance.speech.command_model import NONE, WAKE_OTHER, CommandModel, load_command_model
+from appliance.speech.evaluation import evalset
 from appliance.speech.nlu import default_dataset_path, load_dataset
 from appliance.speech.training import augment
 from appliance.speech.training.__main__ import (

@@ -14,7 +14,7 @@ import pytest
 
 from appliance.speech import voice_bank
 from appliance.speech.engine_whisper import WhisperRecognizer
-from appliance.speech.evalset import HELDOUT_VOICES, TUNE_VOICES
+from appliance.speech.evaluation.evalset import HELDOUT_VOICES, TUNE_VOICES
 from appliance.speech.grammar import CommandVocabulary
 from appliance.speech.recognizer import EngineUnavailable
 from appliance.speech.training.data import TRAIN_VOICES

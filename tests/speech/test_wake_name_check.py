@@ -67,7 +67,7 @@ def test_the_shipped_check_loads_for_the_installed_weights_and_names_its_trainin
     check = load_wake_name_check(weights_sha256())
     assert 0.0 < check.threshold < 1.0
     training = check.info["training"]
-    from appliance.speech.evalset import HELDOUT_VOICES, TUNE_VOICES
+    from appliance.speech.evaluation.evalset import HELDOUT_VOICES, TUNE_VOICES
 
     trained = set(training["voices"])
     assert not trained & {f"{v.engine}:{v.name}" for v in (*TUNE_VOICES, *HELDOUT_VOICES)}

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from appliance.speech.walking_noise import (
+from appliance.speech.evaluation.walking_noise import (
     SAMPLE_RATE_HZ,
     Gait,
     MotorSound,

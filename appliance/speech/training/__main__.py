@@ -165,7 +165,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--reuse-features", action="store_true",
                     help="train on the features of the previous run in --out")
     args = ap.parse_args(argv)
-    from appliance.speech.evalset import TUNE_VOICES
+    from appliance.speech.evaluation.evalset import TUNE_VOICES
     from appliance.speech.nlu import default_dataset_path, load_dataset
 
     t0 = time.monotonic()

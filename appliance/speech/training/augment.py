@@ -2,7 +2,7 @@
 pause before and after speech that the endpointer leaves around an utterance.
 
 These noises are made here for training and differ from the evaluation set's generators
-(``appliance.speech.evalset.make_noise``): coloured noises with a random spectral tilt,
+(``appliance.speech.evaluation.evalset.make_noise``): coloured noises with a random spectral tilt,
 machine noise with random tones and modulation, and babble from training voices only.
 """
 

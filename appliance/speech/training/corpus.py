@@ -3,7 +3,7 @@ word, the same phrases without it, the wake word alone, and two kinds of non-com
 everyday sentences without the wake word and the wake word followed by an everyday sentence.
 
 The everyday sentences are written for training and share no sentence with the evaluation
-set's distractors (``appliance.speech.evalset.DISTRACTORS``; a test checks it), so the
+set's distractors (``appliance.speech.evaluation.evalset.DISTRACTORS``; a test checks it), so the
 evaluation's false-activation figures are on sentences the model never heard. Several of them
 hold command words in a non-command sense ("I can't stand the cold"): the hardest negatives.
 """

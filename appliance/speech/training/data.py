@@ -4,8 +4,8 @@ features the command model learns from (the same front end the appliance runs).
 Splits, by whole voice and whole synthesizer:
 - ``TRAIN_VOICES``: eSpeak NG (accents x variants), MBROLA (native and accented English),
   Festival and RHVoice voices;
-- the evaluation set's ``tune`` voices (``appliance.speech.evalset``): other voices of the
-  same synthesizers, used to choose the thresholds, never trained on;
+- the evaluation set's ``tune`` voices (``appliance.speech.evaluation.evalset``): other
+  voices of the same synthesizers, used to choose the thresholds, never trained on;
 - the evaluation set's ``heldout`` voices: Flite and SVOX Pico, synthesizers training never
   saw. Voices built from the same recorded speakers as a Flite voice (Festival's kal and
   CMU ARCTIC slt, RHVoice's slt and alan) are left out of training for that reason.

@@ -188,7 +188,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--processes", type=int, default=min(2, os.cpu_count() or 1))
     ap.add_argument("--reuse-features", action="store_true")
     args = ap.parse_args(argv)
-    from appliance.speech.evalset import TUNE_VOICES
+    from appliance.speech.evaluation.evalset import TUNE_VOICES
     from appliance.speech.nlu import default_dataset_path, load_dataset
 
     t0 = time.monotonic()

@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from appliance.speech.capture import read_wav, split_frames
-from appliance.speech.evaluation import ManifestRow, TrialResult
+from appliance.speech.evaluation.scoring import ManifestRow, TrialResult
 from appliance.speech.pipeline import SpeechPipeline
 
 

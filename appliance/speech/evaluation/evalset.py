@@ -1,7 +1,7 @@
 """Generates the speech evaluation set: synthetic voices, noise at set SNRs, noise changes,
 and distractors, with a manifest for ``exovoice eval-speech``.
 
-    python -m appliance.speech.evalset OUT_DIR [--split tune|heldout|all] [--small]
+    python -m appliance.speech.evaluation.evalset OUT_DIR [--split tune|heldout|all] [--small]
 
 Voices are split by whole voice and whole synthesizer (docs/speech.md, "The splits"):
 ``tune`` holds voices of the synthesizers the embedding engine was trained on (eSpeak NG,
