@@ -3,8 +3,8 @@
 What runs on the device (capture, endpointing, the engines, the reading by sound) lives in
 ``appliance.speech``; what generates, scores and trains (eval sets, WER/IER tables, synthetic
 noises, training) in its subpackages ``evaluation`` and ``training``. This keeps the first from
-quietly depending on the second. Checked in a fresh
-interpreter, because this test process has imported everything already.
+quietly depending on the second. Checked in a fresh interpreter, because this test process has
+imported everything already.
 """
 
 from __future__ import annotations
@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from collections.abc import Iterable
 
 DEVICE_MODULES = (
     "appliance.runtime.voice_process",
@@ -33,15 +34,20 @@ def offline(loaded: set[str]) -> list[str]:
                   if any(m == p or m.startswith(p + ".") for p in OFFLINE_PACKAGES))
 
 
-def test_device_modules_import_no_evaluation_module():
+def loaded_after_importing(modules: Iterable[str]) -> set[str]:
+    """Every module a fresh interpreter has loaded once it has imported ``modules``."""
     code = (
         "import importlib, json, sys\n"
-        f"for m in {DEVICE_MODULES!r}: importlib.import_module(m)\n"
+        f"for m in {tuple(modules)!r}: importlib.import_module(m)\n"
         "print(json.dumps(sorted(sys.modules)))\n"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True, timeout=120)
-    loaded = set(json.loads(out.stdout))
+    return set(json.loads(out.stdout))
+
+
+def test_device_modules_import_no_evaluation_module():
+    loaded = loaded_after_importing(DEVICE_MODULES)
     assert set(DEVICE_MODULES) <= loaded  # the check itself ran
     assert not offline(loaded), offline(loaded)
 
@@ -49,14 +55,8 @@ def test_device_modules_import_no_evaluation_module():
 def test_the_check_sees_an_evaluation_module_when_one_is_loaded():
     # The same probe over a module that does load the evaluation (its runner): the test
     # above reads the fresh interpreter's modules, it does not pass by not looking.
-    code = (
-        "import importlib, json, sys\n"
-        "importlib.import_module('appliance.speech.evaluation.runner')\n"
-        "print(json.dumps(sorted(sys.modules)))\n"
-    )
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         check=True, timeout=120)
-    assert "appliance.speech.evaluation.scoring" in offline(set(json.loads(out.stdout)))
+    loaded = loaded_after_importing(["appliance.speech.evaluation.runner"])
+    assert "appliance.speech.evaluation.scoring" in offline(loaded)
 
 
 ENGINE_MODULES = (
@@ -76,11 +76,7 @@ def test_no_engine_imports_the_registry_or_another_engine():
     allowed = {"appliance.speech.engine_fusion": {"appliance.speech.engine_pocketsphinx",
                                                   "appliance.speech.engine_embedding"}}
     for module in ENGINE_MODULES:
-        code = (f"import importlib, json, sys\nimportlib.import_module({module!r})\n"
-                "print(json.dumps(sorted(sys.modules)))\n")
-        out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                             check=True, timeout=120)
-        loaded = set(json.loads(out.stdout))
+        loaded = loaded_after_importing([module])
         assert module in loaded
         assert "appliance.speech.engines" not in loaded, module
         others = (set(ENGINE_MODULES) - {module} - allowed.get(module, set())) & loaded
