@@ -148,6 +148,16 @@ def _write(path: Path, spec: str, revision: int, variables: list[Variable],
             string(target)
 
 
+def read_model(data: bytes) -> tuple[str, int, list[Variable], list[tuple[str, str]]]:
+    """A model.bin's spec name, revision, variables and aliases (for the decoder's fit)."""
+    return _read(data)
+
+
+def write_model(path: Path, spec: str, revision: int, variables: list[Variable],
+                aliases: list[tuple[str, str]]) -> None:
+    _write(path, spec, revision, variables, aliases)
+
+
 def convert(src: Path, dst: Path) -> Path:
     """Write ``dst`` (model.bin int8 + the other files) atomically: a half-written folder is
     never what the engine finds."""

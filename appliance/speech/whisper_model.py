@@ -233,6 +233,19 @@ class WhisperModel:
     def token_count(self, text: str) -> int:
         return len(self._tok.encode(text, add_special_tokens=False).ids)
 
+    def text_tokens(self, text: str) -> list[int]:
+        """``text``'s tokens as the decoder writes them after the start of transcript."""
+        return list(self._tok.encode(" " + text, add_special_tokens=False).ids)
+
+    def special_token(self, token: str) -> int:
+        return self._special(token)
+
+    def encode_window(self, audio: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The encoder's output over the whole padded window (what the decoder attends to)
+        and its states for the audio itself, as arrays: training data for the decoder."""
+        encoded, states = self._encode(audio)
+        return np.array(encoded, dtype=np.float32)[0], states
+
     def _first_sentence(self, ids: list[int], skip_words: frozenset[str]) -> int:
         """Tokens up to the end of the first sentence that has a word not in ``skip_words``
         ("Robot. Stop." -> all of it; "Robot, stop. Robot, stop." -> "Robot, stop."); 0 if
