@@ -28,7 +28,10 @@ speech-noise-change: $(STAMP)
 #   make wearer-bench      enroll each held-out voice from separate takes, score before/after
 #   make voice-bank        the whisper engine's bank of training voices' takes (voice_bank.py;
 #                          about 3 min here; prints the sha256 to pin in voice_bank.py)
-.PHONY: speech-tts-deps train-speech wake-name-check speech-anchor-bank wearer-bench voice-bank
+#   make train-whisper-decoder  Whisper's decoder fine-tuned on the training voices (not shipped;
+#                          needs PyTorch, installed into the venv here; about 40 min here)
+.PHONY: speech-tts-deps train-speech wake-name-check speech-anchor-bank wearer-bench voice-bank \
+	train-whisper-decoder
 
 speech-tts-deps:
 	sed -i 's/^Components: main$$/Components: main contrib non-free/' \
@@ -49,6 +52,10 @@ wake-name-check: $(STAMP)
 
 speech-anchor-bank: $(STAMP)
 	$(PY) -m appliance.speech.training.anchor_bank
+
+train-whisper-decoder: $(STAMP)
+	$(PY) -m pip install -q torch==2.13.0
+	$(PY) -m appliance.speech.training.whisper_decoder --out out/train_whisper_decoder
 
 voice-bank: $(STAMP)
 	$(PY) -m appliance.speech.voice_bank

@@ -1,0 +1,396 @@
+"""``make train-whisper-decoder``: Whisper tiny.en's decoder fine-tuned on synthetic commands.
+
+    python -m appliance.speech.training.whisper_decoder [--out out/train_whisper_decoder]
+                                                       [--seed 40] [--processes 2]
+
+Why: Whisper's encoder was trained on 680 000 hours of real speech and hears a command in a
+fan or in babble; what loses most of those commands is the decoder, which writes the
+talkers' words after it, the wake word as a name, or a text too unsure to act on
+(docs/speech.md, "Why the commands in fan and babble are missed"). Its four layers can
+learn, from the training voices' commands and non-commands in noise, to write what was
+said; the encoder, and so every acoustic feature it learnt from real speech, is untouched.
+
+1. Every training voice (``data.TRAIN_VOICES``) says its share of the corpus (commands with
+   and without the wake word, the wake word alone, the wake word before everyday sentences
+   and before sentences that start like a command, everyday sentences), each augmented twice
+   as for the command model (one copy mostly clean, one in noise at -3..20 dB SNR).
+   Sentences of the evaluation set's lists and of the near-miss benchmark are dropped, so
+   that its figures stay measured on sentences training never saw.
+2. Each clip goes through the shipped (int8) encoder exactly as at run time (window padded
+   to 6 s); the target is the sentence as Whisper writes one ("Robot, stand up.").
+3. The decoder's layers (not the token embedding, which is also the output projection, and
+   not the cross-attention's key/value projection of the encoder states) are fitted with
+   AdamW, one pass over the clips, with the shipped prompt before four of five targets and
+   none before the rest (the engine's checks read the unprompted decoder).
+4. The fitted layers replace the decoder's in a copy of the float model, which is quantized
+   to int8 as the shipped copy is (``whisper_int8``): ``OUT/whisper_int8``, with
+   ``OUT/manifest.json`` (every clip's voice, text and augmentation; the fit's settings).
+
+Not shipped: the engine's checks (the copy check, the early end, the phrase scores) were
+chosen on the shipped decoder's probabilities, and this decoder is surer of everything, of
+the commands it hears in noise and of the ones it writes for non-commands. docs/speech.md
+(Measured, "Whisper's decoder fine-tuned on the training voices") has what it gains and what
+it fires; ``benchmarks/finetuned_decoder.py`` runs the pipeline with its weights.
+
+Needs PyTorch for the fit only (``pip install torch==2.13.0``, CPU); the device never
+imports it. Deterministic for a seed on one machine (fixed data, fixed order, two
+torch threads); about 40 min here on 2 cores (clips 20 min, fit 16 min).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import random
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from appliance.speech.grammar import normalize_words
+from appliance.speech.training import augment, data
+from appliance.speech.training.corpus import Utterance, sample_utterances
+
+SEED = 40
+#: One voice's share: as many non-commands as commands, so that the decoder does not learn
+#: to write a command for every sentence after the wake word.
+COMMANDS = {"n_wake_per_intent": 6, "n_bare_per_intent": 2, "n_wake_only": 3,
+            "n_wake_other": 18, "n_none": 15}
+NEGATIVES = {"n_wake_per_intent": 0, "n_bare_per_intent": 1, "n_wake_only": 2,
+             "n_wake_other": 10, "n_none": 12}
+N_WAKE_NEAR = 10
+#: Sentences that start like a command, for training only (none is in an evaluation list;
+#: ``in_evaluation`` drops any that would be).
+WAKE_NEAR = (
+    "sit tight for a moment", "sit by the window", "stand in line with me",
+    "standing room only", "walk me through it", "walking is hard today", "walk the dog later",
+    "slow news day today", "the slow cooker is on", "speed dial my son", "speed bumps ahead",
+    "keep it down", "keep the change", "keep an eye on the kettle", "move over a bit",
+    "go ahead and tell me", "go to sleep", "faster internet please", "let's talk later",
+    "let's eat", "up the volume", "down the hall", "forward my email", "hold the door",
+    "maintain the garden", "the speed is fine", "stop worrying", "stop by the bakery",
+    "stand up comedy is fun", "sit still while I think", "walk with care",
+    "slowly, slowly, no rush", "speed reading is hard", "keep calm", "stay with me",
+    "start the kettle", "step outside for me", "go back to the menu",
+)
+WAKE_LEADS = ("{w}, ", "{w} ", "okay {w}, ", "hey {w}, ")
+LEARNING_RATE = 2e-5
+BATCH = 16
+EPOCHS = 1.0
+P_PROMPT = 0.8
+WARMUP_STEPS = 50
+D_MODEL = 384
+N_HEADS = 6
+
+
+def written(text: str) -> str:
+    """The sentence as Whisper writes one: capital first letter, a full stop at the end."""
+    t = text.strip()
+    t = t[0].upper() + t[1:]
+    return t if t[-1] in ".?!" else t + "."
+
+
+def evaluation_sentences(manifests: list[Path]) -> set[tuple[str, ...]]:
+    """The word sequences (wake word left out) of every non-command the evaluation lists and
+    the near-miss benchmark say."""
+    from appliance.speech.evaluation.evalset import MORE_NEAR_MISSES, NEAR_MISSES
+
+    texts = [*NEAR_MISSES, *MORE_NEAR_MISSES]
+    for manifest in manifests:
+        if manifest.is_file():
+            with manifest.open(newline="") as fh:
+                texts += [row["transcript"] for row in csv.DictReader(fh)
+                          if row["intent"] == "none"]
+    out = set()
+    for t in texts:
+        words = tuple(w.rstrip("s") for w in normalize_words(t) if w != "robot")
+        if len(words) >= 2:
+            out.add(words)
+    return out
+
+
+def in_evaluation(text: str, sentences: set[tuple[str, ...]]) -> bool:
+    words = [w.rstrip("s") for w in normalize_words(text) if w != "robot"]
+    return any(list(s) == words[i:i + len(s)]
+               for s in sentences for i in range(len(words) - len(s) + 1))
+
+
+def voice_utterances(voice: data.Voice, intents: dict[str, list[str]], rng: random.Random
+                     ) -> list[Utterance]:
+    utts = sample_utterances(intents, "robot", rng, **COMMANDS)
+    utts += sample_utterances(intents, "robot", rng, **NEGATIVES)
+    utts += [Utterance(rng.choice(WAKE_LEADS).format(w="robot") + rng.choice(WAKE_NEAR),
+                       "wake_near") for _ in range(N_WAKE_NEAR)]
+    return utts
+
+
+def _voice_clips(args: tuple[data.Voice, dict[str, list[str]], int, list[tuple[str, ...]]]
+                 ) -> tuple[list[np.ndarray], list[list[int]], list[dict[str, Any]]]:
+    """One voice's clips through the shipped encoder (a worker process: its own model)."""
+    from appliance.speech.tts import synthesize
+    from appliance.speech.whisper_model import WhisperModel
+
+    voice, intents, seed, evaluation = args
+    sentences = set(evaluation)
+    model = WhisperModel()
+    rng = random.Random(f"{seed}:{voice.engine}:{voice.name}")
+    nrng = np.random.default_rng(rng.getrandbits(63))
+    encoded, targets, records = [], [], []
+    with tempfile.TemporaryDirectory() as tmp_name:
+        tmp = Path(tmp_name)
+        babble = data.babble_bank(seed, tmp)
+        for utt in voice_utterances(voice, intents, rng):
+            spoken = data.vary(voice, rng)
+            speech = synthesize(spoken, utt.text, tmp)
+            dropped = not utt.label.startswith(("wake:", "bare:")) and \
+                in_evaluation(utt.text, sentences)
+            target = model.text_tokens(written(utt.text))
+            for noisy in (False, True):
+                aug = augment.draw(nrng, noisy=noisy)
+                clip = augment.apply(speech, aug, nrng, babble).astype(np.float32) / 32768.0
+                if dropped:
+                    continue
+                out, _ = model.encode_window(clip)
+                encoded.append(out.astype(np.float16))
+                targets.append(target)
+                records.append({"voice": voice.name, "engine": voice.engine,
+                                "text": utt.text, "label": utt.label, **aug.as_dict()})
+    return encoded, targets, records
+
+
+def _decoder_module(variables: dict[str, np.ndarray]) -> Any:
+    """Whisper's decoder in PyTorch over CTranslate2's variables (pre-norm layers: causal
+    self-attention, cross-attention, GELU feed-forward; tied output projection). Written here
+    because the only copy of the weights is CTranslate2's, which trains nothing. Checked
+    against CTranslate2 (float32) on one clip: the token probabilities of a command agree
+    to 0.005, but for its full stop (0.64 against 0.79; docs/speech.md)."""
+    import torch
+    import torch.nn.functional as F
+
+    class Decoder(torch.nn.Module):
+        def __init__(self) -> None:
+            super().__init__()
+            self.emb = torch.tensor(variables["decoder/embeddings/weight"].astype(np.float32))
+            self.pos = torch.tensor(
+                variables["decoder/position_encodings/encodings"].astype(np.float32))
+            self.n_layers = sum(1 for k in variables if k.startswith("decoder/layer_")
+                                and k.endswith("/ffn/linear_0/weight"))
+            self.names = sorted(k for k, v in variables.items()
+                                if k.startswith("decoder/layer") and v.dtype == np.float16)
+            self.p = torch.nn.ParameterDict({
+                k.replace("/", "__"): torch.nn.Parameter(
+                    torch.tensor(variables[k].astype(np.float32)),
+                    # the encoder states' key/value projection stays as it is: the costliest
+                    # product to train, and what it reads is what the encoder heard
+                    requires_grad=not _is_cross_kv(k))
+                for k in self.names})
+
+        def _p(self, name: str) -> Any:
+            return self.p[name.replace("/", "__")]
+
+        def _ln(self, x: Any, pre: str) -> Any:
+            return F.layer_norm(x, (x.shape[-1],), self._p(pre + "/gamma"),
+                                self._p(pre + "/beta"), 1e-5)
+
+        def _lin(self, x: Any, pre: str) -> Any:
+            return F.linear(x, self._p(pre + "/weight"), self._p(pre + "/bias"))
+
+        @staticmethod
+        def _attend(q: Any, k: Any, v: Any, mask: Any = None) -> Any:
+            b, lq, d = q.shape
+            lk = k.shape[1]
+            q = q.view(b, lq, N_HEADS, d // N_HEADS).transpose(1, 2)
+            k = k.view(b, lk, N_HEADS, d // N_HEADS).transpose(1, 2)
+            v = v.view(b, lk, N_HEADS, d // N_HEADS).transpose(1, 2)
+            out = F.scaled_dot_product_attention(q, k, v, attn_mask=mask)
+            return out.transpose(1, 2).reshape(b, lq, d)
+
+        def forward(self, tokens: Any, encoded: Any) -> Any:
+            n = tokens.shape[1]
+            x = self.emb[tokens] + self.pos[:n]
+            causal = torch.ones(n, n, dtype=torch.bool).tril()
+            for i in range(self.n_layers):
+                pre = f"decoder/layer_{i}"
+                h = self._ln(x, pre + "/self_attention/layer_norm")
+                q, k, v = self._lin(h, pre + "/self_attention/linear_0").split(D_MODEL, -1)
+                x = x + self._lin(self._attend(q, k, v, causal),
+                                  pre + "/self_attention/linear_1")
+                h = self._ln(x, pre + "/attention/layer_norm")
+                q = self._lin(h, pre + "/attention/linear_0")
+                with torch.no_grad():
+                    k, v = self._lin(encoded, pre + "/attention/linear_1").split(D_MODEL, -1)
+                x = x + self._lin(self._attend(q, k, v), pre + "/attention/linear_2")
+                h = self._ln(x, pre + "/ffn/layer_norm")
+                x = x + self._lin(F.gelu(self._lin(h, pre + "/ffn/linear_0")),
+                                  pre + "/ffn/linear_1")
+            return self._ln(x, "decoder/layer_norm") @ self.emb.T
+
+        def fitted(self) -> dict[str, np.ndarray]:
+            return {k: self._p(k).detach().numpy().astype(np.float16) for k in self.names}
+
+    return Decoder()
+
+
+def _is_cross_kv(name: str) -> bool:
+    return "/attention/linear_1/" in name and "self_attention" not in name
+
+
+def _batch(torch: Any, items: list[tuple[np.ndarray, list[int]]], prefixes: list[list[int]],
+           eot: int) -> tuple[Any, Any, Any]:
+    """Token inputs, targets (-100 where no loss: the prefix, the padding) and encoder states
+    for one batch."""
+    seqs = [prefix + target + [eot] for (_, target), prefix in zip(items, prefixes, strict=True)]
+    n = max(map(len, seqs))
+    frames = max(e.shape[0] for e, _ in items)
+    x = torch.full((len(items), n), eot, dtype=torch.long)
+    y = torch.full((len(items), n - 1), -100, dtype=torch.long)
+    enc = torch.zeros(len(items), frames, D_MODEL)
+    for b, ((e, _), prefix, seq) in enumerate(zip(items, prefixes, seqs, strict=True)):
+        x[b, :len(seq)] = torch.tensor(seq)
+        y[b, len(prefix) - 1:len(seq) - 1] = torch.tensor(seq[len(prefix):])
+        enc[b, :e.shape[0]] = torch.tensor(e.astype(np.float32))
+    return x, y, enc
+
+
+def fit(encoded: list[np.ndarray], targets: list[list[int]], prompted: list[int],
+        bare: list[int], eot: int, variables: dict[str, np.ndarray], seed: int,
+        log: Any = print) -> tuple[dict[str, np.ndarray], dict[str, float]]:
+    """The decoder's layers fitted to the clips, and how the fit went."""
+    import torch
+    import torch.nn.functional as F
+
+    torch.manual_seed(seed)
+    torch.set_num_threads(2)
+    rng = random.Random(seed)
+    model = _decoder_module(variables)
+    params = [p for p in model.p.values() if p.requires_grad]
+    opt = torch.optim.AdamW(params, lr=LEARNING_RATE, weight_decay=0.0)
+    index = list(range(len(encoded)))
+
+    def loss_of(idx: list[int], pick: random.Random) -> Any:
+        prefixes = [prompted if pick.random() < P_PROMPT else bare for _ in idx]
+        x, y, enc = _batch(torch, [(encoded[i], targets[i]) for i in idx], prefixes, eot)
+        logits = model(x[:, :-1], enc)
+        return F.cross_entropy(logits.reshape(-1, logits.shape[-1]), y.reshape(-1),
+                               ignore_index=-100)
+
+    steps = int(EPOCHS * len(index) / BATCH)
+    order: list[int] = []
+    t0 = time.monotonic()
+    for step in range(steps):
+        if len(order) < BATCH:
+            order += rng.sample(index, len(index))
+        idx, order = order[:BATCH], order[BATCH:]
+        lr = LEARNING_RATE * min(1.0, (step + 1) / WARMUP_STEPS) * (1 - step / steps)
+        for group in opt.param_groups:
+            group["lr"] = lr
+        loss = loss_of(idx, rng)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        if step % 100 == 0:
+            log(f"whisper-decoder: step {step}/{steps} loss {float(loss.detach()):.3f} "
+                f"({time.monotonic() - t0:.0f} s)")
+    return model.fitted(), {"steps": steps, "fit_s": round(time.monotonic() - t0, 1)}
+
+
+def _float_variables(model_dir: Path) -> tuple[str, int, list[Any], list[tuple[str, str]]]:
+    from appliance.speech import whisper_int8
+
+    return whisper_int8.read_model((model_dir / "model.bin").read_bytes())
+
+
+def write_model(fitted: dict[str, np.ndarray], src: Path, dst: Path) -> Path:
+    """The float model with the fitted layers in place, then its int8 copy (``dst``)."""
+    import shutil
+
+    from appliance.speech import whisper_int8
+
+    spec, revision, variables, aliases = _float_variables(src)
+    replaced = [whisper_int8.Variable(v.name, fitted.get(v.name, v.array)) for v in variables]
+    with tempfile.TemporaryDirectory() as tmp_name:
+        float_dir = Path(tmp_name) / "float"
+        float_dir.mkdir()
+        whisper_int8.write_model(float_dir / "model.bin", spec, revision, replaced, aliases)
+        for name in whisper_int8.COPIED_FILES:
+            shutil.copyfile(src / name, float_dir / name)
+        return whisper_int8.convert(float_dir, dst)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", type=Path, default=Path("out/train_whisper_decoder"))
+    ap.add_argument("--seed", type=int, default=SEED)
+    ap.add_argument("--processes", type=int, default=2)
+    ap.add_argument("--voices", type=int, default=0,
+                    help="only the first N training voices (a quick check of the recipe)")
+    args = ap.parse_args(argv)
+    try:
+        import torch  # noqa: F401
+    except ImportError:
+        print("whisper-decoder: the fit needs PyTorch: pip install torch==2.13.0",
+              file=sys.stderr)
+        return 2
+    import multiprocessing
+
+    from appliance.speech import whisper_model
+    from appliance.speech.nlu import default_dataset_path, load_dataset
+    from appliance.speech.tts import SynthesizerMissing, check_installed
+
+    voices = list(data.TRAIN_VOICES[: args.voices] if args.voices else data.TRAIN_VOICES)
+    try:
+        check_installed({v.engine for v in voices})
+    except SynthesizerMissing as exc:
+        print(f"whisper-decoder: {exc}", file=sys.stderr)
+        return 2
+    intents = {k: list(v) for k, v in load_dataset(default_dataset_path()).intents.items()}
+    evaluation = sorted(evaluation_sentences(
+        [Path("out/speech_evalset") / s / "manifest.csv" for s in ("tune", "heldout")]))
+    t0 = time.monotonic()
+    encoded: list[np.ndarray] = []
+    targets: list[list[int]] = []
+    records: list[dict[str, Any]] = []
+    jobs = [(v, intents, args.seed, evaluation) for v in voices]
+    with multiprocessing.get_context("spawn").Pool(args.processes) as pool:
+        for e, t, r in pool.imap(_voice_clips, jobs):
+            encoded += e
+            targets += t
+            records += r
+            print(f"whisper-decoder: {r[0]['engine'] if r else '?'} {r[0]['voice'] if r else '?'}"
+                  f": {len(r)} clips ({time.monotonic() - t0:.0f} s)", flush=True)
+    model = whisper_model.WhisperModel()
+    vocab_prompt = prompt_tokens(model, intents)
+    bare = [model.special_token("<|startoftranscript|>"), model.special_token("<|notimestamps|>")]
+    src = whisper_model.float_model_dir()
+    whisper_model.verify_model_dir(src, whisper_model.MODEL_FILES)
+    _, _, variables, _ = _float_variables(src)
+    fitted, info = fit(encoded, targets, vocab_prompt, bare,
+                       model.special_token("<|endoftext|>"),
+                       {v.name: v.array for v in variables}, args.seed)
+    args.out.mkdir(parents=True, exist_ok=True)
+    dst = write_model(fitted, src, args.out / "whisper_int8")
+    with (args.out / "manifest.json").open("w") as fh:
+        json.dump({"seed": args.seed, "voices": len(voices), "clips": len(records),
+                   "learning_rate": LEARNING_RATE, "batch": BATCH, "epochs": EPOCHS,
+                   "p_prompt": P_PROMPT, "data_s": round(time.monotonic() - t0, 1), **info,
+                   "records": records}, fh)
+    print(f"whisper-decoder: {len(records)} clips of {len(voices)} voices, {info['steps']} "
+          f"steps, {time.monotonic() - t0:.0f} s in all; model in {dst}")
+    return 0
+
+
+def prompt_tokens(model: Any, intents: dict[str, list[str]]) -> list[int]:
+    """The engine's own prompt, built the engine's way."""
+    from appliance.speech.engine_whisper import WhisperRecognizer
+    from appliance.speech.grammar import CommandVocabulary
+
+    vocab = CommandVocabulary.from_intents(intents, "robot", max_words=0)
+    return list(model.prompt_tokens(WhisperRecognizer(vocab, model=model).prompt))
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
