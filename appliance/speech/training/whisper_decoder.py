@@ -152,7 +152,7 @@ def _voice_clips(args: tuple[data.Voice, dict[str, list[str]], int, list[tuple[s
             for noisy in (False, True):
                 aug = augment.draw(nrng, noisy=noisy)
                 clip = augment.apply(speech, aug, nrng, babble).astype(np.float32) / 32768.0
-                if dropped:
+                if dropped:  # drawn all the same: the other clips stay what they were
                     continue
                 out, _ = model.encode_window(clip)
                 encoded.append(out.astype(np.float16))
@@ -242,7 +242,9 @@ def _is_cross_kv(name: str) -> bool:
 def _batch(torch: Any, items: list[tuple[np.ndarray, list[int]]], prefixes: list[list[int]],
            eot: int) -> tuple[Any, Any, Any]:
     """Token inputs, targets (-100 where no loss: the prefix, the padding) and encoder states
-    for one batch."""
+    for one batch. A clip longer than the 6 s window has more encoder states; the batch's
+    shorter ones are padded with zeros that attention is not kept from (such clips are rare:
+    speech, lead and tail are mostly under 4 s)."""
     seqs = [prefix + target + [eot] for (_, target), prefix in zip(items, prefixes, strict=True)]
     n = max(map(len, seqs))
     frames = max(e.shape[0] for e, _ in items)
