@@ -33,9 +33,9 @@ def test_every_near_miss_of_the_benchmarks_is_recognised_as_an_evaluation_senten
     sentences = evaluation_sentences([])
     for text in (*NEAR_MISSES, *MORE_NEAR_MISSES):
         assert in_evaluation(text, sentences), text
-    # other leads and plurals are the same sentence; a command phrase is not
+    # other leads and plurals are the same sentence; a training-only one is not
     assert in_evaluation("okay robot, call my daughters", sentences)
-    assert not in_evaluation("robot, sit down", sentences)
+    assert not in_evaluation("robot, sit tight for a moment", sentences)
     assert not in_evaluation("robot, keep walking", sentences)
 
 

@@ -41,6 +41,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import hashlib
 import json
 import random
 import sys
@@ -95,11 +96,19 @@ def written(text: str) -> str:
 
 
 def evaluation_sentences(manifests: list[Path]) -> set[tuple[str, ...]]:
-    """The word sequences (wake word left out) of every non-command the evaluation lists and
-    the near-miss benchmark say."""
-    from appliance.speech.evaluation.evalset import MORE_NEAR_MISSES, NEAR_MISSES
+    """The word sequences (wake word left out) of every non-command the evaluation set and the
+    near-miss benchmark say, and of the eval set's babble, from its lists and from the
+    manifests given (generated sets may add their own). The eval set's distractors include
+    commands said without the wake word ("walk forward"): a training non-command that
+    contains one is dropped too; a training command never is (``_voice_clips``)."""
+    from appliance.speech.evaluation.evalset import (
+        BABBLE_SENTENCES,
+        DISTRACTORS,
+        MORE_NEAR_MISSES,
+        NEAR_MISSES,
+    )
 
-    texts = [*NEAR_MISSES, *MORE_NEAR_MISSES]
+    texts = [*DISTRACTORS, *NEAR_MISSES, *MORE_NEAR_MISSES, *BABBLE_SENTENCES]
     for manifest in manifests:
         if manifest.is_file():
             with manifest.open(newline="") as fh:
@@ -378,7 +387,8 @@ def main(argv: list[str] | None = None) -> int:
     with (args.out / "manifest.json").open("w") as fh:
         json.dump({"seed": args.seed, "voices": len(voices), "clips": len(records),
                    "learning_rate": LEARNING_RATE, "batch": BATCH, "epochs": EPOCHS,
-                   "p_prompt": P_PROMPT, "data_s": round(time.monotonic() - t0, 1), **info,
+                   "p_prompt": P_PROMPT, "total_s": round(time.monotonic() - t0, 1), **info,
+                   "model_sha256": hashlib.sha256((dst / "model.bin").read_bytes()).hexdigest(),
                    "records": records}, fh)
     print(f"whisper-decoder: {len(records)} clips of {len(voices)} voices, {info['steps']} "
           f"steps, {time.monotonic() - t0:.0f} s in all; model in {dst}")
