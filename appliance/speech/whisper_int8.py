@@ -43,7 +43,7 @@ class Variable:
     array: np.ndarray
 
 
-def _read(data: bytes) -> tuple[str, int, list[Variable], list[tuple[str, str]]]:
+def read_model(data: bytes) -> tuple[str, int, list[Variable], list[tuple[str, str]]]:
     offset = 0
 
     def take(fmt: str) -> tuple[int, ...]:
@@ -123,7 +123,7 @@ def quantized(variables: list[Variable], aliases: list[tuple[str, str]]
     return out, new_aliases
 
 
-def _write(path: Path, spec: str, revision: int, variables: list[Variable],
+def write_model(path: Path, spec: str, revision: int, variables: list[Variable],
            aliases: list[tuple[str, str]]) -> None:
     with path.open("wb") as fh:
         def string(text: str) -> None:
@@ -148,25 +148,15 @@ def _write(path: Path, spec: str, revision: int, variables: list[Variable],
             string(target)
 
 
-def read_model(data: bytes) -> tuple[str, int, list[Variable], list[tuple[str, str]]]:
-    """A model.bin's spec name, revision, variables and aliases (for the decoder's fit)."""
-    return _read(data)
-
-
-def write_model(path: Path, spec: str, revision: int, variables: list[Variable],
-                aliases: list[tuple[str, str]]) -> None:
-    _write(path, spec, revision, variables, aliases)
-
-
 def convert(src: Path, dst: Path) -> Path:
     """Write ``dst`` (model.bin int8 + the other files) atomically: a half-written folder is
     never what the engine finds."""
-    spec, revision, variables, aliases = _read((src / "model.bin").read_bytes())
+    spec, revision, variables, aliases = read_model((src / "model.bin").read_bytes())
     variables, aliases = quantized(variables, aliases)
     dst.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{dst.name}.", dir=dst.parent))
     try:
-        _write(tmp / "model.bin", spec, revision, variables, aliases)
+        write_model(tmp / "model.bin", spec, revision, variables, aliases)
         for name in COPIED_FILES:
             shutil.copyfile(src / name, tmp / name)
         from appliance.speech.whisper_model import INT8_MARKER

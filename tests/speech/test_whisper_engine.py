@@ -119,12 +119,12 @@ def test_without_the_int8_copy_the_float_model_runs(monkeypatch, tmp_path):
 
 
 def test_a_truncated_model_file_is_refused_by_the_converter(tmp_path):
-    from appliance.speech.whisper_int8 import ModelFormatError, _read
+    from appliance.speech.whisper_int8 import ModelFormatError, read_model
 
     with pytest.raises(ModelFormatError):
-        _read((float_model_dir() / "model.bin").read_bytes()[:5000])
+        read_model((float_model_dir() / "model.bin").read_bytes()[:5000])
     with pytest.raises(ModelFormatError, match="version"):
-        _read(b"\x07\x00\x00\x00" + b"\x00" * 20)
+        read_model(b"\x07\x00\x00\x00" + b"\x00" * 20)
 
 
 @pytest.mark.parametrize("broken", ["config.json", "tokenizer.json"])

@@ -114,18 +114,19 @@ def evaluation_sentences(manifests: list[Path]) -> set[tuple[str, ...]]:
             with manifest.open(newline="") as fh:
                 texts += [row["transcript"] for row in csv.DictReader(fh)
                           if row["intent"] == "none"]
-    out = set()
-    for t in texts:
-        words = tuple(w.rstrip("s") for w in normalize_words(t) if w != "robot")
-        if len(words) >= 2:
-            out.add(words)
-    return out
+    return {words for words in map(_folded_words, texts) if len(words) >= 2}
 
 
 def in_evaluation(text: str, sentences: set[tuple[str, ...]]) -> bool:
-    words = [w.rstrip("s") for w in normalize_words(text) if w != "robot"]
-    return any(list(s) == words[i:i + len(s)]
+    words = _folded_words(text)
+    return any(s == words[i:i + len(s)]
                for s in sentences for i in range(len(words) - len(s) + 1))
+
+
+def _folded_words(text: str) -> tuple[str, ...]:
+    """Words without the wake word, plurals folded ("call my daughters" is "call my
+    daughter")."""
+    return tuple(w.rstrip("s") for w in normalize_words(text) if w != "robot")
 
 
 def voice_utterances(voice: data.Voice, intents: dict[str, list[str]], rng: random.Random
