@@ -44,7 +44,12 @@ from appliance.speech.wearer_templates import (
     MatchRule,
     WearerTemplates,
 )
-from appliance.speech.whisper_model import WhisperModel, WhisperResult, WhisperUnavailable
+from appliance.speech.whisper_model import (
+    WhisperModel,
+    WhisperResult,
+    WhisperUnavailable,
+    collapse_repeats,
+)
 
 log = logging.getLogger(__name__)
 OTHER_TOKEN = "<other>"
@@ -81,7 +86,13 @@ MIN_AVG_LOGPROB_STOP = -1.1
 # the lone wake word still needs its 100 ms of the audio (MIN_WAKE_FRAMES) and a command
 # after it, heard at that command's own floor, and a lone stop needs a said "robot" before
 # it.
-MIN_AVG_LOGPROB_WAKE_ALONE = -1.2
+# With the decoder fitted on the training voices: -0.45. It writes a lone "Robot." or "Hey
+# robot." into the whine of the exoskeleton's own motors (benchmarks/speech_while_walking.py,
+# tune, 20 dB: 135 such texts, nearly all at -0.47 .. -0.96 with p(no speech) 0.05-0.4),
+# which armed the window for a bystander's "sit down" (7 of 84 sentences without the wake
+# word fired); a said one, alone after a pause or before one, was at -0.34 or surer but once
+# (-0.50) on the tune voices, clean and in fan 10 dB (benchmarks/speech_paused_commands.py).
+MIN_AVG_LOGPROB_WAKE_ALONE = -0.45
 # Command words' mean probability without the prompt (see command_support), at the end of an
 # utterance and for the partial hypothesis. The partial's is stricter: an unsupported command
 # there closes the utterance after the short hangover, before the command that follows
@@ -120,7 +131,7 @@ MIN_WAKE_FRAMES = 5
 # everywhere: for a said "robot" it beat every rival by 3.8 or more on the tune voices (258
 # near misses after the wake word, clean and in noise; 5 % under 5.4), for a name like it by
 # -0.5 .. 8.3 (benchmarks/speech_near_misses.py --no-wake, 61 texts that began with the wake
-# word), so the margin is now a lead the wake word must have: +3.0 refuses 26 of those 61
+# word), so the margin is now a lead the wake word must have: +3.0 refuses 27 of those 61
 # and no said one (docs/speech.md).
 WAKE_RIVALS = {"robot": ("Rob", "Robert", "Robin", "Bobby", "Nobody", "Robbie", "Rabbit",
                          "Robo", "Roger")}
@@ -466,9 +477,10 @@ class WhisperRecognizer:
 
     def _floor(self, heard: list[str], stop: str | None) -> float:
         """The mean log p a text needs: lower for a stop word after the wake word or in a
-        text without one (the window's command: "Stop." said after a long pause), and lower
-        still for the wake word alone (``MIN_AVG_LOGPROB_WAKE_ALONE``)."""
-        if [w for w in heard if w not in self.vocab.fillers] == list(self.wake_words):
+        text without one (the window's command: "Stop." said after a long pause), and its own
+        for the wake word alone, lead-ins and fillers aside (``MIN_AVG_LOGPROB_WAKE_ALONE``)."""
+        if [w for w in heard if w not in self.vocab.fillers and w not in WAKE_LEAD_INS] == \
+                list(self.wake_words):
             return MIN_AVG_LOGPROB_WAKE_ALONE
         return MIN_AVG_LOGPROB_STOP if stop is not None else MIN_AVG_LOGPROB
 
@@ -498,14 +510,13 @@ class WhisperRecognizer:
     def _leading_wake(self, result: WhisperResult) -> tuple[int, int] | None:
         """(frames, end frame) the unprompted alignment gave a wake word that begins the
         text, after fillers or lead-ins only ("Okay robot, ...", ``WAKE_LEAD_INS``); None when
-        the text does not begin so or
-        the alignment was not measured.
+        the text does not begin so or the alignment was not measured.
 
         Only at the start: there the alignment's path begins, and a said "robot" takes the
         lead-in with it (20 frames or more on the tune voices), while a copy gets one. Later
         in a text the path is squeezed by what came before: "Let us know if Robot, please
         keep moving." (a noise step, then a said command) gave its wake word one frame. A
-        filler before it counts as the start: the decoder fitted on the training voices
+        filler or a lead-in before it counts as the start: the decoder fitted on the training voices
         writes "Okay robot, walk forward." for a bare "walk forward", the copied "Okay robot"
         squeezed into a few frames like a copied "Robot" (docs/speech.md)."""
         words = self._aligned_words(result)
@@ -950,6 +961,13 @@ class WhisperRecognizer:
             head, audio = cut
             joined = self._transcribe(np.concatenate([audio, *self._frames]))
             again = self._weigh_wake_by_sound(joined, self._read(joined))
+            if not self._has_command(again) and joined.raw_text != joined.text:
+                # The fitted decoder marks the pause inside the command as a sentence end
+                # ("Robot... speed. Up."), and only the first sentence is kept: the joined
+                # hearing is read whole. What it can give is still only the rest of these
+                # first words (below), the wake word's checks on the same decoding.
+                whole = dataclasses.replace(joined, text=collapse_repeats(joined.raw_text))
+                again = self._weigh_wake_by_sound(whole, self._read(whole))
             heard = [w.text for w in again]
             after = self._said_after_wake(heard)
             if after is not None and after[: len(head)] == head and self._has_command(again):

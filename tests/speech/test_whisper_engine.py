@@ -254,10 +254,12 @@ def test_a_stop_word_after_the_wake_word_is_read_as_stop(text, logprob, words):
 
 @pytest.mark.parametrize(("text", "logprob", "words"), [
     # the first half of "robot ... sit down" said with a long pause: it arms the window
-    ("Robot.", -1.1, ["robot"]),
-    ("Robot, robot.", -1.1, ["robot"]),             # the same word twice is one
-    ("Okay, robot.", -1.1, ["okay", "robot"]),      # a filler does not count
-    ("Robot.", -1.3, []),                           # under its floor too
+    ("Robot.", -0.4, ["robot"]),
+    ("Robot, robot.", -0.4, ["robot"]),             # the same word twice is one
+    ("Okay, robot.", -0.4, ["okay", "robot"]),      # a filler does not count
+    ("Robot.", -0.5, []),                           # under its floor: the motors' "Robot."
+    ("Hey robot.", -0.5, []),                       # a lead-in does not count either
+    ("Hey robot.", -0.4, [OTHER_TOKEN, "robot"]),
     # the second half, a stop said alone: the gate takes it only in that window
     ("Stop.", -1.0, ["stop"]),
     ("Please stop.", -1.0, ["please", "stop"]),
@@ -270,7 +272,9 @@ def test_a_stop_word_after_the_wake_word_is_read_as_stop(text, logprob, words):
 ])
 def test_each_half_of_a_command_said_with_a_long_pause_has_a_lower_floor(text, logprob,
                                                                           words):
-    """Short texts score lower: in a fan the said "Robot." came at -0.91 .. -1.14."""
+    """Each half has its own floor: a stop alone the stop floor, the wake word alone
+    MIN_AVG_LOGPROB_WAKE_ALONE (the fitted decoder writes a lone "Robot." into motor whine at
+    -0.47 .. -0.96; said, it was at -0.34 or surer but once)."""
     rec = WhisperRecognizer(_vocab(), model=ScriptedModel(  # type: ignore[arg-type]
         WhisperResult(text, "", logprob, 0.01)))
     _speak(rec, 50, 20)
@@ -296,7 +300,7 @@ def test_a_text_without_the_wake_word_must_be_a_command_phrase(text, words):
 
 
 def test_a_lone_wake_word_at_the_lower_floor_still_needs_its_time_in_the_audio():
-    copied = WhisperResult("Robot.", "", -1.1, 0.01, ((" Robot", 0.0), (".", 0.3)), None,
+    copied = WhisperResult("Robot.", "", -0.3, 0.01, ((" Robot", 0.0), (".", 0.3)), None,
                            (2, 1))
     rec = WhisperRecognizer(_vocab(), model=ScriptedModel(copied))  # type: ignore[arg-type]
     _speak(rec, 50, 20)
@@ -868,8 +872,9 @@ def test_a_stop_heard_as_start_moving_is_never_a_walk():
 
 @pytest.mark.parametrize(("heard", "why", "said", "intent"), [
     # "robot, speed ... up" with a long pause: the "up" alone reaches the engine, and
-    # Whisper writes it "Robot, stop." with the wake word copied from its prompt.
-    ("up", "copied from the prompt, read without it", "robot, stop", "stop"),
+    # Whisper writes it "Robot." (the fitted decoder, unsure: under the lone wake word's
+    # floor; the pretrained one wrote "Robot, stop.", its wake word copied from the prompt).
+    ("up", "too unsure, refused", "robot, stop", "stop"),
     # A name like the wake word, written "Robot, move.": without the prompt it is "Bobby".
     ("Bobby, move", "the wake word leads 'Bobby' by only", "robot, walk forward", "walk"),
 ])
