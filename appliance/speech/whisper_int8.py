@@ -189,6 +189,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--pretrained", action="store_true",
                     help="the pretrained decoder, without the shipped fitted layers")
     args = ap.parse_args(argv)
+    if args.pretrained and args.dst is None:
+        # The package's folder holds what the engine runs, pinned to the fitted weights.
+        ap.error("--pretrained needs SRC_MODEL_DIR and DST_DIR: not into the package's folder")
     from appliance.speech import whisper_decoder_patch, whisper_model
 
     src = args.src or whisper_model.float_model_dir()

@@ -93,3 +93,11 @@ def test_the_shipped_patch_changes_only_the_decoders_layers_and_gives_the_pinned
     changed = {b.name for b, a in zip(before, after, strict=True)
                if b.array.tobytes() != a.array.tobytes()}
     assert changed == set(patch)
+
+
+def test_the_pretrained_weights_are_never_written_into_the_packages_folder(capsys):
+    from appliance.speech.whisper_int8 import main
+
+    with pytest.raises(SystemExit):
+        main(["--pretrained"])
+    assert "not into the package's folder" in capsys.readouterr().err
