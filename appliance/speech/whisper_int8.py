@@ -124,7 +124,7 @@ def quantized(variables: list[Variable], aliases: list[tuple[str, str]]
 
 
 def write_model(path: Path, spec: str, revision: int, variables: list[Variable],
-           aliases: list[tuple[str, str]]) -> None:
+                aliases: list[tuple[str, str]]) -> None:
     with path.open("wb") as fh:
         def string(text: str) -> None:
             raw = text.encode("utf-8")
