@@ -7,7 +7,8 @@ STAMP := $(VENV)/.installed
 
 .PHONY: venv demo test lint lock bench fuzz clean
 
-$(STAMP): requirements.lock pyproject.toml
+# The decoder patch too: the int8 copy below is remade when it changes.
+$(STAMP): requirements.lock pyproject.toml appliance/speech/data/whisper_decoder/decoder_patch.npz
 	@$(PYTHON) -c 'import sys; sys.exit(0 if sys.version_info >= (3, 11) else "exovoice needs Python >= 3.11")'
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
@@ -16,7 +17,8 @@ $(STAMP): requirements.lock pyproject.toml
 	@# shadow it; here that folder is the package itself, so the warning is noise.
 	PYTHONWARNINGS=ignore $(PY) -m pip install -q --no-deps --no-build-isolation -e .
 	@# Whisper's weights as int8 on disk (appliance/speech/data/whisper_int8, 39 MB, pinned
-	@# by sha256): the voice process then loads without float copies (docs/speech.md).
+	@# by sha256), the decoder's fitted layers in place (whisper_decoder_patch): the voice
+	@# process then loads without float copies (docs/speech.md).
 	$(PY) -m appliance.speech.whisper_int8
 	touch $(STAMP)
 

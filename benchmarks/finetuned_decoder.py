@@ -1,15 +1,18 @@
-"""The pipeline with the fine-tuned decoder's weights (``make train-whisper-decoder``), for
-measuring them only: ``exovoice eval-speech`` or a benchmark, run with the Whisper weights of
-MODEL_DIR in place of the shipped int8 copy.
+"""The pipeline with other Whisper weights than the shipped ones, for measuring them only:
+another fit of the decoder (``make train-whisper-decoder``: ``out/train_whisper_decoder/
+whisper_int8``) or the pretrained decoder (``python -m appliance.speech.whisper_int8
+--pretrained "$(python -c 'from appliance.speech.whisper_model import float_model_dir as f;
+print(f())')" out/whisper_pretrained``), run through ``exovoice eval-speech`` or a benchmark.
 
     python benchmarks/finetuned_decoder.py MODEL_DIR eval-speech MANIFEST [eval-speech options]
     python benchmarks/finetuned_decoder.py MODEL_DIR benchmarks/speech_near_misses.py [options]
 
 The shipped weights are pinned by sha256 and the engine refuses any other; here the pins are
 lifted for this process, which is why this is a benchmark and never a way to run the device.
-The encoder is the shipped one, so the voice bank and the name check (encoder states) keep
-their binding to the shipped weights' sha256. The engine's thresholds are the shipped ones,
-chosen on the shipped decoder (docs/speech.md).
+The encoder is the same in all of them, so the voice bank and the name check keep their
+binding to the shipped weights' sha256 (the name check's features were aligned by the shipped
+decoder). The engine's thresholds are the shipped ones, chosen on the tune voices for the
+shipped (fitted) decoder (docs/speech.md).
 """
 
 from __future__ import annotations

@@ -28,8 +28,8 @@ speech-noise-change: $(STAMP)
 #   make wearer-bench      enroll each held-out voice from separate takes, score before/after
 #   make voice-bank        the whisper engine's bank of training voices' takes (voice_bank.py;
 #                          about 3 min here; prints the sha256 to pin in voice_bank.py)
-#   make train-whisper-decoder  Whisper's decoder fine-tuned on the training voices (not shipped;
-#                          needs PyTorch, installed into the venv here; about 40 min here)
+#   make train-whisper-decoder  Whisper's decoder fitted on the training voices (the shipped patch;
+#                          needs PyTorch, installed into the venv here; about 36 min here)
 .PHONY: speech-tts-deps train-speech wake-name-check speech-anchor-bank wearer-bench voice-bank \
 	train-whisper-decoder
 

@@ -44,7 +44,12 @@ from appliance.speech.wearer_templates import (
     MatchRule,
     WearerTemplates,
 )
-from appliance.speech.whisper_model import WhisperModel, WhisperResult, WhisperUnavailable
+from appliance.speech.whisper_model import (
+    WhisperModel,
+    WhisperResult,
+    WhisperUnavailable,
+    collapse_repeats,
+)
 
 log = logging.getLogger(__name__)
 OTHER_TOKEN = "<other>"
@@ -81,7 +86,13 @@ MIN_AVG_LOGPROB_STOP = -1.1
 # the lone wake word still needs its 100 ms of the audio (MIN_WAKE_FRAMES) and a command
 # after it, heard at that command's own floor, and a lone stop needs a said "robot" before
 # it.
-MIN_AVG_LOGPROB_WAKE_ALONE = -1.2
+# With the decoder fitted on the training voices: -0.45. It writes a lone "Robot." or "Hey
+# robot." into the whine of the exoskeleton's own motors (benchmarks/speech_while_walking.py,
+# tune, 20 dB: 135 such texts, nearly all at -0.47 .. -0.96 with p(no speech) 0.05-0.4),
+# which armed the window for a bystander's "sit down" (7 of 84 sentences without the wake
+# word fired); a said one, alone after a pause or before one, was at -0.34 or surer but once
+# (-0.50) on the tune voices, clean and in fan 10 dB (benchmarks/speech_paused_commands.py).
+MIN_AVG_LOGPROB_WAKE_ALONE = -0.45
 # Command words' mean probability without the prompt (see command_support), at the end of an
 # utterance and for the partial hypothesis. The partial's is stricter: an unsupported command
 # there closes the utterance after the short hangover, before the command that follows
@@ -116,9 +127,20 @@ MIN_WAKE_FRAMES = 5
 # Chosen on the tune voices (docs/speech.md, benchmarks/speech_near_misses.py --no-wake):
 # at -3 the commands other than stop that fired right lost 14 of 365 (none clean), and 21 of
 # the 25 that a sound-alike name fired were refused; -4 / -2 gave 9 / 34 and 16 / 23.
+# With the decoder fitted on the training voices the wake word is a likelier first word
+# everywhere: for a said "robot" it beat every rival by 3.8 or more on the tune voices (258
+# near misses after the wake word, clean and in noise; 5 % under 5.4), for a name like it by
+# -0.5 .. 8.3 (benchmarks/speech_near_misses.py --no-wake, 61 texts that began with the wake
+# word), so the margin is now a lead the wake word must have: +3.0 refuses 27 of those 61
+# and no said one (docs/speech.md).
 WAKE_RIVALS = {"robot": ("Rob", "Robert", "Robin", "Bobby", "Nobody", "Robbie", "Rabbit",
                          "Robo", "Roger")}
-MIN_WAKE_RIVAL_MARGIN = -3.0
+MIN_WAKE_RIVAL_MARGIN = 3.0
+# Words Whisper writes before a wake word it copied, as it writes a filler: the fitted
+# decoder wrote "Hey robot, stand up." for a bystander's "hello, stand up" in babble. A wake
+# word after these (and the fillers) still begins the text for the copy check and the name
+# check (``_leading_wake``).
+WAKE_LEAD_INS = ("hey", "hi", "hello")
 # A command read at a pause ends the utterance after the short hangover only when Whisper is
 # this sure of it (stop always does); otherwise the long hangover, and the same decoding if
 # nothing more is said. In noise the endpointer takes a gap between words for the end:
@@ -127,6 +149,12 @@ MIN_WAKE_RIVAL_MARGIN = -3.0
 # command other than stop 10 -> 4 of 360; all commands 24.0 -> 24.7 % IER, clean latency
 # p50 / p95 315 / 402 -> 377 / 555 ms.
 MIN_AVG_LOGPROB_EARLY = -0.3
+# Nor when Whisper marked a gap in the text ("Robot... sit."): the decoder fitted on the
+# training voices writes its ellipsis where the speech trails off or breaks, as at a pause
+# that is a gap between words in a fan. On the tune voices (docs/speech.md) 10 of the 13
+# one-word commands read at a pause for a near miss after the wake word ("robot, sit with me
+# a minute" in fan 5 dB: "Robot... sit.", -0.04) had it, 6 of the 139 said ones.
+GAP_MARKS = ("...", "\u2026")
 # Whisper was unsure of what it wrote at a mean log p at or under this; above it, a text is
 # sure, and a take (the wearer's or the voice bank's) speaks over it only under the stricter
 # sure rules and only after the wake word: a sure text is mostly what was said ("robot, what
@@ -170,7 +198,13 @@ LOUD_STRETCH_MIN_CUT_S = 0.3
 # (benchmarks/speech_near_misses.py --more): -2.5 with margins of 1.5-2.5 rescued 4 commands
 # and fired on nothing more; -3.0 fired 2-4 more non-commands ("robot, stay here" as "stop
 # here", a "slow down a bit"); one step of slack from that edge, the middle of the margins.
-PHRASE_SCORE_MIN_LOGPROB = -2.0
+# With the decoder fitted on the training voices (docs/speech.md), only over a text Whisper
+# was unsure of (RESCUE_MAX_LOGPROB) and at -1.0: it writes what was said and is sure of it,
+# and on the tune voices every phrase scored over a sure text that fired was a near miss
+# ("Robot, slow and steady." -0.10 as "slow down a bit" -1.31; "Robot, the walk was lovely."
+# as "walk more slowly" -1.65; "Robot move a chance." -0.40, for "move the chair", as "move
+# ahead" -0.92), while the two said commands it rescued scored -0.32 and -0.52.
+PHRASE_SCORE_MIN_LOGPROB = -1.0
 PHRASE_SCORE_MIN_MARGIN = 2.0
 
 
@@ -408,8 +442,8 @@ class WhisperRecognizer:
         rival = self._rival_beating_wake(result) if final and stop is None else None
         if rival is not None and self._says_command(words):
             name, margin = rival
-            log.info("speech: whisper wrote %r, but without the prompt %r fits the audio "
-                     "better than the wake word (log p %.1f < %.1f): a name like it, read "
+            log.info("speech: whisper wrote %r, but without the prompt the wake word leads "
+                     "%r by only %.1f log p (< %.1f) as the first word: a name like it, read "
                      "without it", result.text, name, margin, MIN_WAKE_RIVAL_MARGIN)
             words = [w for w in words if w not in self.wake_words]
         copy_frames = self._copy_after_lone_wake(result) if final else None
@@ -443,9 +477,10 @@ class WhisperRecognizer:
 
     def _floor(self, heard: list[str], stop: str | None) -> float:
         """The mean log p a text needs: lower for a stop word after the wake word or in a
-        text without one (the window's command: "Stop." said after a long pause), and lower
-        still for the wake word alone (``MIN_AVG_LOGPROB_WAKE_ALONE``)."""
-        if [w for w in heard if w not in self.vocab.fillers] == list(self.wake_words):
+        text without one (the window's command: "Stop." said after a long pause), and its own
+        for the wake word alone, lead-ins and fillers aside (``MIN_AVG_LOGPROB_WAKE_ALONE``)."""
+        if [w for w in heard if w not in self.vocab.fillers and w not in WAKE_LEAD_INS] == \
+                list(self.wake_words):
             return MIN_AVG_LOGPROB_WAKE_ALONE
         return MIN_AVG_LOGPROB_STOP if stop is not None else MIN_AVG_LOGPROB
 
@@ -472,18 +507,31 @@ class WhisperRecognizer:
                 in_word = True
         return [(self._wake_spellings.get(w, w), n, k) for w, n, k in words]
 
-    def _wake_frames(self, result: WhisperResult) -> int | None:
-        """The encoder frames the unprompted alignment gave a wake word that begins the text;
-        None when the text does not begin with it or the alignment was not measured.
+    def _leading_wake(self, result: WhisperResult) -> tuple[int, int] | None:
+        """(frames, end frame) the unprompted alignment gave a wake word that begins the
+        text, after fillers or lead-ins only ("Okay robot, ...", ``WAKE_LEAD_INS``); None when
+        the text does not begin so or the alignment was not measured.
 
         Only at the start: there the alignment's path begins, and a said "robot" takes the
         lead-in with it (20 frames or more on the tune voices), while a copy gets one. Later
         in a text the path is squeezed by what came before: "Let us know if Robot, please
-        keep moving." (a noise step, then a said command) gave its wake word one frame."""
+        keep moving." (a noise step, then a said command) gave its wake word one frame. A
+        filler or a lead-in before it counts as the start: the decoder fitted on the training voices
+        writes "Okay robot, walk forward." for a bare "walk forward", the copied "Okay robot"
+        squeezed into a few frames like a copied "Robot" (docs/speech.md)."""
         words = self._aligned_words(result)
-        if not words or words[0][0] != self.wake_words[0]:
-            return None
-        return words[0][1]
+        end = 0
+        for word, frames, _ in words:
+            end += frames
+            if word in self.vocab.fillers or word in WAKE_LEAD_INS:
+                continue
+            return (frames, end) if word == self.wake_words[0] else None
+        return None
+
+    def _wake_frames(self, result: WhisperResult) -> int | None:
+        """The encoder frames of a wake word that begins the text (``_leading_wake``)."""
+        leading = self._leading_wake(result)
+        return leading[0] if leading is not None else None
 
     def _copy_after_lone_wake(self, result: WhisperResult) -> int | None:
         """The frames of a wake word that begins the second sentence, when the first is the
@@ -506,9 +554,9 @@ class WhisperRecognizer:
 
     @staticmethod
     def _rival_beating_wake(result: WhisperResult) -> tuple[str, float] | None:
-        """The sound-alike of the wake word (``WAKE_RIVALS``) that fits the text's first word
-        better than the wake word by more than ``MIN_WAKE_RIVAL_MARGIN``, with its margin;
-        None when there is none."""
+        """The likeliest sound-alike of the wake word (``WAKE_RIVALS``) as the text's first
+        word when the wake word leads it by less than ``MIN_WAKE_RIVAL_MARGIN``, with that
+        lead; None otherwise."""
         rival = result.wake_rival
         return rival if rival is not None and rival[1] < MIN_WAKE_RIVAL_MARGIN else None
 
@@ -723,8 +771,9 @@ class WhisperRecognizer:
             result = self._decode()
             words = [w.text for w in self._words(result, final=False)]
             at = self._last_wake(words)
-            if at >= 0 and result.avg_logprob < MIN_AVG_LOGPROB_EARLY and not (
-                    set(words[at:]) & self._stop_words):
+            unsure = result.avg_logprob < MIN_AVG_LOGPROB_EARLY or any(
+                mark in result.text for mark in GAP_MARKS)
+            if at >= 0 and unsure and not set(words[at:]) & self._stop_words:
                 # Not sure enough to end the utterance after the short hangover: the wake
                 # word alone, so the endpointer waits the long one, and ``finish`` reuses
                 # this decoding if nothing more is said.
@@ -769,6 +818,8 @@ class WhisperRecognizer:
         if not heard or " ".join(heard) in self._command_heads or \
                 not self._wake_written(result):
             return words
+        if result.avg_logprob > RESCUE_MAX_LOGPROB:
+            return words  # sure of what it wrote: mostly what was said (PHRASE_SCORE_*)
         if self._copied_from_prompt(result):
             # Its command words were copied from the prompt (``_words``): no evidence that
             # "robot" was said either. Of about 900 such texts scored over the eval sets and
@@ -865,15 +916,23 @@ class WhisperRecognizer:
         return words
 
     def _wake_sounds_like_a_name(self, result: WhisperResult) -> bool:
-        """The name check's verdict on a text that begins with the wake word (logged when it
-        refuses); False when there is no check or nothing to weigh. Only at the start of a
-        text: the alignment places a wake word reliably only there."""
+        """The name check's verdict on a text that begins with the wake word, after fillers
+        and lead-ins too (``_leading_wake``; logged when it refuses); False when there is no
+        check or nothing to weigh. Only at the start of a text: the alignment places a wake
+        word reliably only there.
+
+        After a lead-in as well because the fitted decoder writes one with a wake word that
+        nobody said ("Hey robot, stand up." for a bystander's "hello, stand up" in babble,
+        "Okay robot, stand up." for it clean), which the copy check passes. On the tune
+        voices (docs/speech.md): commands behind ordinary words that fired 5 -> 1 of 168;
+        said commands lost 13.7 -> 15.6 % IER, mostly "Hey robot, ..." written where a fan
+        starts under the command: a missed command, not a motion."""
         if self.name_check is None or result.encoded is None:
             return False
-        aligned = self._aligned_words(result)
-        if not aligned or aligned[0][0] != self.wake_words[0] or len(self.wake_words) != 1:
+        leading = self._leading_wake(result)
+        if leading is None or len(self.wake_words) != 1:
             return False  # not measured, or the text does not begin with the wake word
-        features = junction_features(result.encoded, aligned[0][1])
+        features = junction_features(result.encoded, leading[1])
         p_wake = float(self.name_check.probability(features))
         if p_wake >= self.name_check.threshold:
             log.debug("speech: whisper wrote %r; the wake word sounds said (p=%.2f)",
@@ -902,6 +961,13 @@ class WhisperRecognizer:
             head, audio = cut
             joined = self._transcribe(np.concatenate([audio, *self._frames]))
             again = self._weigh_wake_by_sound(joined, self._read(joined))
+            if not self._has_command(again) and joined.raw_text != joined.text:
+                # The fitted decoder marks the pause inside the command as a sentence end
+                # ("Robot... speed. Up."), and only the first sentence is kept: the joined
+                # hearing is read whole. What it can give is still only the rest of these
+                # first words (below), the wake word's checks on the same decoding.
+                whole = dataclasses.replace(joined, text=collapse_repeats(joined.raw_text))
+                again = self._weigh_wake_by_sound(whole, self._read(whole))
             heard = [w.text for w in again]
             after = self._said_after_wake(heard)
             if after is not None and after[: len(head)] == head and self._has_command(again):

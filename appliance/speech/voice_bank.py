@@ -48,7 +48,7 @@ BANK_DIR = Path(__file__).resolve().parent / "data" / "whisper_voice_bank"
 BANK_FILE = "voice_bank.npz"
 MANIFEST_FILE = "voice_bank.json"
 #: The shipped bank's sha256: a missing, altered or other bank is an error at start.
-BANK_SHA256 = "cf6dce9060d80098225de058de034b15fb82816229c2e3051acd22b7b020fb80"
+BANK_SHA256 = "3d7b725b08b24786e0edbd09b7cd88606c1e65bced1320aab5a2d5c58d1692a7"
 FRAME_STEP = 2
 SEED_BASE = 300  # + the voice's index; enrollment benchmarks use 100 + / 200 +
 #: Training voices only (appliance.speech.training.data.TRAIN_VOICES): two MBROLA English

@@ -39,11 +39,16 @@ MODEL_FILES: dict[str, str] = {
     "tokenizer.json": "929c5252409436dce1b38a75d1abbcb5e132d170d8e324e4e04ed915fa2d22df",
     "vocabulary.txt": "ff77588746d3a2595d32ab5b69ffd7b95ce2441ac57533cb66fc3eb575a115cf",
 }
-#: The same weights quantized to int8 by ``whisper_int8`` (``make venv``, and the image build):
-#: loading it needs no float copies (voice process peak 95 MB instead of 216 MB at load).
+#: The same weights quantized to int8 by ``whisper_int8`` (``--pretrained``), the decoder as
+#: published: what the fitted layers were fitted from, and what benchmarks compare with.
+PRETRAINED_INT8_SHA256 = "1d82d79daf9ec51ae7578947bd3f018b224eba619391ccf0624245c0198d57d5"
+#: What the engine runs: the weights quantized to int8 by ``whisper_int8`` (``make venv``, and
+#: the image build), loading without float copies (voice process peak 95 MB instead of 216 MB
+#: at load), with the decoder's layers fitted on the training voices
+#: (``whisper_decoder_patch``; docs/speech.md).
 INT8_MODEL_FILES: dict[str, str] = {
     **{k: v for k, v in MODEL_FILES.items() if k != "model.bin"},
-    "model.bin": "1d82d79daf9ec51ae7578947bd3f018b224eba619391ccf0624245c0198d57d5",
+    "model.bin": "fd0069d5d26e947de78a8a9cefd4630e1158125d099f3eaaa5da9c1645dcdc77",
 }
 INT8_MODEL_DIR = Path(__file__).resolve().parent / "data" / "whisper_int8"
 INT8_MARKER = "QUANTIZED_INT8"  # written by whisper_int8 beside the int8 files

@@ -121,3 +121,20 @@ def test_a_recorded_command_cut_by_a_pause_through_the_pipeline(espeak):
     assert fired("robot, speed", "up") == ["speed_up"]
     assert fired("robot, keep", "moving") == ["maintain"]
     assert fired("robot, speed", "stand up") == []
+
+
+def test_a_joined_hearing_whose_pause_was_written_as_a_sentence_end_is_read_whole():
+    # The fitted decoder's "Robot... speed. Up.": the first sentence alone is the first
+    # words again; the whole text is the command. A copy after it is not the rest.
+    rec, model = _engine()
+    assert _say(rec, model, "Robot, speed.") == ["robot"]
+    model.result = WhisperResult("Up.", "", -0.2, 0.01, (), None)
+    model.joined = WhisperResult("Robot... speed.", "Robot... speed. Up.", -0.2, 0.01, (), None)
+    _speak(rec, 50, 20)
+    assert [w.text for w in rec.finish().words] == ["speed", "up"]
+    assert _say(rec, model, "Robot, speed.") == ["robot"]
+    model.result = WhisperResult("Up.", "", -0.2, 0.01, (), None)
+    model.joined = WhisperResult("Robot... speed.", "Robot... speed. Robot, stop.", -0.2, 0.01,
+                                 (), None)
+    _speak(rec, 50, 20)
+    assert rec.finish().words == ()

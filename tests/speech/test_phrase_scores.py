@@ -59,9 +59,22 @@ def _hear(text: str, scores: dict[str, float], *, window: np.ndarray | None = WI
     return [w.text for w in rec.finish().words], model
 
 
+def test_a_text_whisper_was_sure_of_is_not_scored():
+    # "Robot, slow and steady." (-0.10) scored "slow down a bit" -1.31 with the decoder
+    # fitted on the training voices: a sure text is mostly what was said.
+    model = ScoringModel(WhisperResult("Robot, man and speed.", "", -0.1, 0.01, (), None, (),
+                                       None, WINDOW, 16000), {"maintain speed": -0.2})
+    rec = WhisperRecognizer(CommandVocabulary.from_intents(INTENTS, "robot"),
+                            model=model)  # type: ignore[arg-type]
+    _speak(rec, 50, 20)
+    words = [w.text for w in rec.finish().words]
+    assert words[0] == "robot" and "maintain" not in words
+    assert model.scored == []  # not even scored
+
+
 def test_the_clearly_likeliest_phrase_is_taken_and_logged(caplog):
     with caplog.at_level(logging.INFO, logger="appliance.speech.engine_whisper"):
-        words, model = _hear("Robot, man and speed.", {"maintain speed": -1.2, "stand up": -3.5})
+        words, model = _hear("Robot, man and speed.", {"maintain speed": -0.7, "stand up": -3.5})
     assert words == ["robot", "maintain", "speed"]
     # One candidate per intent, each intent's phrase nearest by sound to the words.
     (texts,) = model.scored
@@ -73,7 +86,7 @@ def test_the_clearly_likeliest_phrase_is_taken_and_logged(caplog):
 
 @pytest.mark.parametrize(("scores", "why"), [
     ({"maintain speed": PHRASE_SCORE_MIN_LOGPROB - 0.1}, "unlikely"),
-    ({"maintain speed": -1.0, "stand up": -1.0 - PHRASE_SCORE_MIN_MARGIN + 0.1}, "no margin"),
+    ({"maintain speed": -0.5, "stand up": -0.5 - PHRASE_SCORE_MIN_MARGIN + 0.1}, "no margin"),
 ])
 def test_an_unlikely_or_unclear_phrase_gives_nothing(scores, why, caplog):
     with caplog.at_level(logging.INFO, logger="appliance.speech.engine_whisper"):
@@ -86,7 +99,7 @@ def test_an_unlikely_or_unclear_phrase_gives_nothing(scores, why, caplog):
 def test_a_heard_word_that_names_another_command_outweighs_the_scores_but_not_a_stop(caplog):
     # "sit" names the sit intent alone: the audio's maintain may not overrule it...
     with caplog.at_level(logging.INFO, logger="appliance.speech.engine_whisper"):
-        words, _ = _hear("Robot, sit and speed.", {"maintain speed": -1.0})
+        words, _ = _hear("Robot, sit and speed.", {"maintain speed": -0.5})
     assert words == [] and "name another command" in caplog.text
     # ...but a stop is not doubted: it ends in a hold.
     words, _ = _hear("Robot, sit and stop it.", {"stop": -0.5})

@@ -172,13 +172,22 @@ def test_a_command_whose_wake_word_sounds_like_a_name_is_read_without_it(caplog)
 
 @pytest.mark.parametrize(("result", "words"), [
     (_result("Robot, stop."), ["robot", "stop"]),  # never doubted: a false stop holds
-    (_result("Okay, robot, stand up."), ["okay", "robot", "stand", "up"]),  # not at the start
+    (_result("Look, robot, stand up."), ["<other>", "robot", "stand", "up"]),  # not at the start
     (_result("Robot, what time is it?"), ["robot"] + ["<other>"] * 4),  # no command
     (_result("Robot, stand up.", aligned=False), ["robot", "stand", "up"]),  # not measured
 ])
 def test_the_check_is_asked_only_before_a_motion_from_a_text_that_begins_with_it(result, words):
     heard, check = _heard(result, 0.0)
     assert heard == words and check.calls == []
+
+
+@pytest.mark.parametrize("text", ["Okay robot, stand up.", "Hey robot, stand up."])
+def test_a_wake_word_after_a_filler_or_a_lead_in_is_checked_too(text):
+    # "Hey robot, stand up." was the fitted decoder's text for a bystander's "hello, stand up"
+    words, check = _heard(_result(text), 0.01)
+    assert "robot" not in words and len(check.calls) == 1
+    words, _ = _heard(_result(text), 0.9)
+    assert words[-3:] == ["robot", "stand", "up"]
 
 
 def test_a_check_for_other_whisper_weights_is_refused_at_start():

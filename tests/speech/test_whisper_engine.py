@@ -100,7 +100,9 @@ def test_the_installed_model_matches_its_pins():
 
 
 def test_the_int8_copy_is_made_the_same_every_time_and_matches_its_pin(tmp_path):
-    out = convert(float_model_dir(), tmp_path / "int8")
+    from appliance.speech.whisper_decoder_patch import read_patch
+
+    out = convert(float_model_dir(), tmp_path / "int8", read_patch())
     verify_model_dir(out, INT8_MODEL_FILES)
     size = (out / "model.bin").stat().st_size
     assert size < 0.55 * (float_model_dir() / "model.bin").stat().st_size
@@ -252,10 +254,12 @@ def test_a_stop_word_after_the_wake_word_is_read_as_stop(text, logprob, words):
 
 @pytest.mark.parametrize(("text", "logprob", "words"), [
     # the first half of "robot ... sit down" said with a long pause: it arms the window
-    ("Robot.", -1.1, ["robot"]),
-    ("Robot, robot.", -1.1, ["robot"]),             # the same word twice is one
-    ("Okay, robot.", -1.1, ["okay", "robot"]),      # a filler does not count
-    ("Robot.", -1.3, []),                           # under its floor too
+    ("Robot.", -0.4, ["robot"]),
+    ("Robot, robot.", -0.4, ["robot"]),             # the same word twice is one
+    ("Okay, robot.", -0.4, ["okay", "robot"]),      # a filler does not count
+    ("Robot.", -0.5, []),                           # under its floor: the motors' "Robot."
+    ("Hey robot.", -0.5, []),                       # a lead-in does not count either
+    ("Hey robot.", -0.4, [OTHER_TOKEN, "robot"]),
     # the second half, a stop said alone: the gate takes it only in that window
     ("Stop.", -1.0, ["stop"]),
     ("Please stop.", -1.0, ["please", "stop"]),
@@ -268,7 +272,9 @@ def test_a_stop_word_after_the_wake_word_is_read_as_stop(text, logprob, words):
 ])
 def test_each_half_of_a_command_said_with_a_long_pause_has_a_lower_floor(text, logprob,
                                                                           words):
-    """Short texts score lower: in a fan the said "Robot." came at -0.91 .. -1.14."""
+    """Each half has its own floor: a stop alone the stop floor, the wake word alone
+    MIN_AVG_LOGPROB_WAKE_ALONE (the fitted decoder writes a lone "Robot." into motor whine at
+    -0.47 .. -0.96; said, it was at -0.34 or surer but once)."""
     rec = WhisperRecognizer(_vocab(), model=ScriptedModel(  # type: ignore[arg-type]
         WhisperResult(text, "", logprob, 0.01)))
     _speak(rec, 50, 20)
@@ -294,7 +300,7 @@ def test_a_text_without_the_wake_word_must_be_a_command_phrase(text, words):
 
 
 def test_a_lone_wake_word_at_the_lower_floor_still_needs_its_time_in_the_audio():
-    copied = WhisperResult("Robot.", "", -1.1, 0.01, ((" Robot", 0.0), (".", 0.3)), None,
+    copied = WhisperResult("Robot.", "", -0.3, 0.01, ((" Robot", 0.0), (".", 0.3)), None,
                            (2, 1))
     rec = WhisperRecognizer(_vocab(), model=ScriptedModel(copied))  # type: ignore[arg-type]
     _speak(rec, 50, 20)
@@ -442,9 +448,27 @@ def test_a_wake_word_the_alignment_gives_no_time_is_read_as_not_said(caplog):
     rec = WhisperRecognizer(_vocab(), model=ScriptedModel(among))  # type: ignore[arg-type]
     _speak(rec, 50, 20)
     assert [w.text for w in rec.finish().words] == ["stop"]
+    # after a filler it is still the start: "Okay robot, walk forward." written for a bare
+    # "walk forward", the copied "Okay robot" squeezed into a few frames
+    okay = WhisperResult("Okay robot, stop.", "", -0.2, 0.0,
+                         ((" Okay", 0.3), (" robot", 0.0), (",", 0.1), (" stop", 0.03),
+                          (".", 0.3)), None, (2, 1, 3, 8, 1))
+    rec = WhisperRecognizer(_vocab(), model=ScriptedModel(okay))  # type: ignore[arg-type]
+    _speak(rec, 50, 20)
+    assert [w.text for w in rec.finish().words] == ["okay", "stop"]
+    hey = WhisperResult("Hey robot, stop.", "", -0.2, 0.0,
+                        ((" Hey", 0.3), (" robot", 0.0), (",", 0.1), (" stop", 0.03),
+                         (".", 0.3)), None, (2, 1, 3, 8, 1))
+    rec = WhisperRecognizer(_vocab(), model=ScriptedModel(hey))  # type: ignore[arg-type]
+    _speak(rec, 50, 20)
+    assert "robot" not in [w.text for w in rec.finish().words]
+    said_okay = dataclasses.replace(okay, unprompted_frames=(25, 20, 3, 8, 1))
+    rec = WhisperRecognizer(_vocab(), model=ScriptedModel(said_okay))  # type: ignore[arg-type]
+    _speak(rec, 50, 20)
+    assert [w.text for w in rec.finish().words] == ["okay", "robot", "stop"]
     # later in a text the alignment is squeezed by what came before: not judged there
-    later = WhisperResult("Okay, robot, stop.", "", -0.2, 0.0,
-                          ((" Okay", 0.3), (",", 0.1), (" robot", 0.0), (",", 0.1),
+    later = WhisperResult("Look, robot, stop.", "", -0.2, 0.0,
+                          ((" Look", 0.3), (",", 0.1), (" robot", 0.0), (",", 0.1),
                            (" stop", 0.03), (".", 0.3)), None, (40, 2, 1, 3, 8, 1))
     rec = WhisperRecognizer(_vocab(), model=ScriptedModel(later))  # type: ignore[arg-type]
     _speak(rec, 50, 20)
@@ -458,8 +482,8 @@ def test_a_wake_word_the_alignment_gives_no_time_is_read_as_not_said(caplog):
 
 def test_a_command_after_a_name_like_the_wake_word_is_read_without_it(caplog):
     # "Robert, sit down" written "Robot, sit down." by the prompt: without it the audio's
-    # first word is likelier "Robert" by more than the margin.
-    named = WhisperResult("Robot, stand up.", "", -0.1, 0.0, wake_rival=("Robert", -6.2))
+    # first word is "Robot" by less of a lead over "Robert" than a said one has.
+    named = WhisperResult("Robot, stand up.", "", -0.1, 0.0, wake_rival=("Robert", 0.7))
     model = ScriptedModel(named)
     rec = WhisperRecognizer(_vocab(), model=model)  # type: ignore[arg-type]
     _speak(rec, 50, 20)
@@ -468,9 +492,9 @@ def test_a_command_after_a_name_like_the_wake_word_is_read_without_it(caplog):
     assert model.rivals is not None and "robot" in model.rivals.wake
     assert "Robert" in model.rivals.names
     assert words == ["stand", "up"]  # no wake word: the gate refuses it unless "robot" armed it
-    assert "'Robert' fits the audio better than the wake word" in caplog.text
-    # within the margin the wake word stands
-    near = dataclasses.replace(named, wake_rival=("Robert", -1.0))
+    assert "the wake word leads 'Robert' by only 0.7 log p" in caplog.text
+    # with the lead a said wake word has, it stands
+    near = dataclasses.replace(named, wake_rival=("Robert", 5.4))
     rec = WhisperRecognizer(_vocab(), model=ScriptedModel(near))  # type: ignore[arg-type]
     _speak(rec, 50, 20)
     assert [w.text for w in rec.finish().words] == ["robot", "stand", "up"]
@@ -512,8 +536,8 @@ def test_the_model_weighs_a_name_like_the_wake_word_against_it(real_model, whisp
 
 def test_the_alignment_gives_a_said_wake_word_its_time(real_model, tts):
     result = real_model.transcribe(tts("robot, stop", "kal16").astype(np.float32) / 32768.0,
-                                   real_model.prompt_tokens(["Robot, stop."]))
-    assert result.text == "Robot, stop."
+                                   real_model.prompt_tokens(["Robot.", "Robot, stop."]))
+    assert result.text.startswith("Robot")
     assert len(result.unprompted_frames) == len(result.unprompted)
     wake = result.unprompted_frames[0]
     assert 20 <= wake <= len(result.encoded)
@@ -785,6 +809,11 @@ def test_the_engine_is_refused_at_start_without_its_packages(monkeypatch):
     ("Robot, stand up.", -0.6, ["robot"], ["robot", "stand", "up"]),
     # Stop never waits.
     ("Robot, stop.", -0.6, ["robot", "stop"], ["robot", "stop"]),
+    # A gap Whisper marked in the text ("robot, sit with me a minute" cut at a gap between
+    # words in a fan): sure, but the long hangover; stop still does not wait.
+    ("Robot... stand up.", -0.04, ["robot"], ["robot", "stand", "up"]),
+    ("Robot\u2026 stand up.", -0.04, ["robot"], ["robot", "stand", "up"]),
+    ("Robot... stop.", -0.04, ["robot", "stop"], ["robot", "stop"]),
 ])
 def test_only_a_sure_command_at_a_pause_ends_the_utterance_early(text, logprob, partial,
                                                                  final):
@@ -843,10 +872,11 @@ def test_a_stop_heard_as_start_moving_is_never_a_walk():
 
 @pytest.mark.parametrize(("heard", "why", "said", "intent"), [
     # "robot, speed ... up" with a long pause: the "up" alone reaches the engine, and
-    # Whisper writes it "Robot, stop." with the wake word copied from its prompt.
-    ("up", "copied from the prompt, read without it", "robot, stop", "stop"),
+    # Whisper writes it "Robot." (the fitted decoder, unsure: under the lone wake word's
+    # floor; the pretrained one wrote "Robot, stop.", its wake word copied from the prompt).
+    ("up", "too unsure, refused", "robot, stop", "stop"),
     # A name like the wake word, written "Robot, move.": without the prompt it is "Bobby".
-    ("Bobby, move", "fits the audio better than the wake word", "robot, walk forward", "walk"),
+    ("Bobby, move", "the wake word leads 'Bobby' by only", "robot, walk forward", "walk"),
 ])
 def test_a_wake_word_whisper_wrote_but_the_audio_lacks_fires_nothing(
         whisper_pipeline, espeak, caplog, heard, why, said, intent):

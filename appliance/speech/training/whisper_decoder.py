@@ -1,4 +1,4 @@
-"""``make train-whisper-decoder``: Whisper tiny.en's decoder fine-tuned on synthetic commands.
+"""``make train-whisper-decoder``: Whisper tiny.en's decoder fitted on synthetic commands.
 
     python -m appliance.speech.training.whisper_decoder [--out out/train_whisper_decoder]
                                                        [--seed 40] [--processes 2]
@@ -25,22 +25,26 @@ said; the encoder, and so every acoustic feature it learnt from real speech, is 
 4. The fitted layers replace the decoder's in a copy of the float model, which is quantized
    to int8 as the shipped copy is (``whisper_int8``): ``OUT/whisper_int8``, with
    ``OUT/manifest.json`` (every clip's voice, text and augmentation; the fit's settings).
+5. The fitted layers as they are in the int8 model, beside the pretrained int8 model's:
+   ``OUT/decoder_patch.npz`` (``whisper_decoder_patch``) and its training manifest, which is
+   what the package ships (``appliance/speech/data/whisper_decoder/``, pinned by sha256).
 
-Not shipped: the engine's checks (the copy check, the early end, the phrase scores) were
-chosen on the shipped decoder's probabilities, and this decoder is surer of everything, of
-the commands it hears in noise and of the ones it writes for non-commands. docs/speech.md
-(Measured, "Whisper's decoder fine-tuned on the training voices") has what it gains and what
-it fires; ``benchmarks/finetuned_decoder.py`` runs the pipeline with its weights.
+The engine's checks (the copy check, the early end, the phrase scores, the name check) were
+chosen again on the tune voices for the fitted decoder, which is surer of everything, of the
+commands it hears in noise and of the ones it writes for non-commands (docs/speech.md,
+"Whisper's decoder fitted on the training voices, shipped"). ``benchmarks/
+finetuned_decoder.py`` runs the pipeline with another fit's weights.
 
 Needs PyTorch for the fit only (``pip install torch==2.13.0``, CPU); the device never
 imports it. Deterministic for a seed on one machine (fixed data, fixed order, two
-torch threads); about 40 min here on 2 cores (clips 20 min, fit 16 min).
+torch threads); about 36 min here on 2 cores (clips 18 min, fit 18 min).
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
+import gzip
 import hashlib
 import json
 import random
@@ -333,6 +337,20 @@ def write_model(fitted: dict[str, np.ndarray], src: Path, dst: Path) -> Path:
         return whisper_int8.convert(float_dir, dst)
 
 
+def write_patch(src: Path, fitted_dir: Path, path: Path) -> str:
+    """The fitted layers as they are in the int8 model (``whisper_decoder_patch``): the
+    variables of ``fitted_dir``'s model.bin that differ from the pretrained int8 one; its
+    sha256."""
+    from appliance.speech import whisper_decoder_patch, whisper_int8
+
+    with tempfile.TemporaryDirectory() as tmp_name:
+        base_dir = whisper_int8.convert(src, Path(tmp_name) / "pretrained")
+        _, _, base, _ = whisper_int8.read_model((base_dir / "model.bin").read_bytes())
+    _, _, fitted, _ = whisper_int8.read_model((fitted_dir / "model.bin").read_bytes())
+    return whisper_decoder_patch.write_patch(
+        path, whisper_decoder_patch.difference(base, fitted))
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=Path("out/train_whisper_decoder"))
@@ -385,14 +403,26 @@ def main(argv: list[str] | None = None) -> int:
                        {v.name: v.array for v in variables}, args.seed)
     args.out.mkdir(parents=True, exist_ok=True)
     dst = write_model(fitted, src, args.out / "whisper_int8")
+    patch_sha = write_patch(src, dst, args.out / "decoder_patch.npz")
+    settings = {"seed": args.seed, "voices": len(voices), "clips": len(records),
+                "learning_rate": LEARNING_RATE, "batch": BATCH, "epochs": EPOCHS,
+                "p_prompt": P_PROMPT, "total_s": round(time.monotonic() - t0, 1), **info,
+                "model_sha256": hashlib.sha256((dst / "model.bin").read_bytes()).hexdigest(),
+                "patch_sha256": patch_sha}
     with (args.out / "manifest.json").open("w") as fh:
-        json.dump({"seed": args.seed, "voices": len(voices), "clips": len(records),
-                   "learning_rate": LEARNING_RATE, "batch": BATCH, "epochs": EPOCHS,
-                   "p_prompt": P_PROMPT, "total_s": round(time.monotonic() - t0, 1), **info,
-                   "model_sha256": hashlib.sha256((dst / "model.bin").read_bytes()).hexdigest(),
-                   "records": records}, fh)
+        json.dump({**settings, "records": records}, fh)
+    # Shipped beside the patch: the settings, then one line per clip.
+    with gzip.GzipFile(args.out / "training_manifest.jsonl.gz", "wb", mtime=0) as gz:
+        for line in (settings, *records):
+            gz.write((json.dumps(line, sort_keys=True) + "\n").encode())
     print(f"whisper-decoder: {len(records)} clips of {len(voices)} voices, {info['steps']} "
           f"steps, {time.monotonic() - t0:.0f} s in all; model in {dst}")
+    print(f"whisper-decoder: to ship it, copy {args.out / 'decoder_patch.npz'} and "
+          f"{args.out / 'training_manifest.jsonl.gz'} to appliance/speech/data/"
+          "whisper_decoder/ and pin PATCH_SHA256 = "
+          f"{patch_sha!r} (whisper_decoder_patch) and the model.bin sha256 "
+          f"{hashlib.sha256((dst / 'model.bin').read_bytes()).hexdigest()!r} "
+          "(whisper_model.INT8_MODEL_FILES)")
     return 0
 
 
