@@ -93,6 +93,18 @@ MIN_AVG_LOGPROB_STOP = -1.1
 # word fired); a said one, alone after a pause or before one, was at -0.34 or surer but once
 # (-0.50) on the tune voices, clean and in fan 10 dB (benchmarks/speech_paused_commands.py).
 MIN_AVG_LOGPROB_WAKE_ALONE = -0.45
+# A text with the wake word that Whisper was unsure of (mean log p under
+# WAKE_IN_NOISE_LOGPROB) and not sure anyone spoke (p(no speech) over
+# WAKE_IN_NOISE_NO_SPEECH_PROB) is nothing, stop included: the decoder fitted on the training
+# voices writes "Robot... stop.", "Robot... move." and "Robot, walk." into the whine of the
+# exoskeleton's own motors (benchmarks/speech_while_walking.py, tune: 25 of 28 such texts at
+# -0.67 .. -1.14 with p(no speech) 0.11-0.47; the motors alone fired walk, stop, walk). Said
+# commands with the wake word in the text had p(no speech) 0.07 or less at those log p on
+# the tune voices (eval set, commands with pauses), but one "Robot... stop." (-0.72, 0.13).
+# Texts without the wake word are left to the window a said "robot" armed, whose lone wake
+# word needs MIN_AVG_LOGPROB_WAKE_ALONE.
+WAKE_IN_NOISE_LOGPROB = -0.6
+WAKE_IN_NOISE_NO_SPEECH_PROB = 0.1
 # Command words' mean probability without the prompt (see command_support), at the end of an
 # utterance and for the partial hypothesis. The partial's is stricter: an unsupported command
 # there closes the utterance after the short hangover, before the command that follows
@@ -403,6 +415,13 @@ class WhisperRecognizer:
                 log.info("speech: whisper wrote %r, mean log p %.2f < %.2f: too unsure, "
                          "refused", result.text, result.avg_logprob, floor_logprob)
             return ()
+        if self._written_into_noise(result, heard):
+            if final:
+                log.info("speech: whisper wrote %r, mean log p %.2f < %.2f and p(no speech) "
+                         "%.2f > %.2f: the wake word written into noise, refused", result.text,
+                         result.avg_logprob, WAKE_IN_NOISE_LOGPROB, result.no_speech_prob,
+                         WAKE_IN_NOISE_NO_SPEECH_PROB)
+            return ()
         confidence = math.exp(min(result.avg_logprob, 0.0))
         words = [w if w in self._known else OTHER_TOKEN for w in heard]
         support = self.command_support(result)
@@ -457,6 +476,14 @@ class WhisperRecognizer:
                      result.text, 20 * copy_frames, 20 * MIN_WAKE_FRAMES)
             words = list(self.wake_words)
         return tuple(Word(w, confidence) for w in words)
+
+    def _written_into_noise(self, result: WhisperResult, heard: list[str]) -> bool:
+        """A text with the wake word that Whisper was unsure of and unsure anyone spoke
+        (``WAKE_IN_NOISE_LOGPROB``): how it writes the wake word and a command into motor
+        sound, where nobody said either."""
+        return (result.avg_logprob < WAKE_IN_NOISE_LOGPROB
+                and result.no_speech_prob > WAKE_IN_NOISE_NO_SPEECH_PROB
+                and self._last_wake(heard) >= 0)
 
     def _says_command(self, words: list[str]) -> bool:
         """A command phrase or a stop word after the last wake word."""

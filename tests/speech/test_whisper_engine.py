@@ -394,28 +394,59 @@ def test_command_words_the_audio_does_not_support_leave_the_wake_word_alone(monk
     # words barely supported
     (-0.95, 0.45, 0.01, []),
     # the same support from a text Whisper was surer of: a short command said, kept
-    (-0.5, 0.45, 0.01, ["robot", "stop", "moving"]),
+    (-0.5, 0.45, 0.01, ["stop", "moving"]),
     # as unsure of the text, but sure there was speech: a stop said in noise, kept
-    (-0.95, 0.15, 0.01, ["robot", "stop", "moving"]),
+    (-0.95, 0.15, 0.01, ["stop", "moving"]),
     # as unsure, with the support of words that were said: kept (the stop rule's floor)
-    (-1.05, 0.45, 0.06, ["robot", "stop", "moving"]),
+    (-1.05, 0.45, 0.06, ["stop", "moving"]),
 ])
 def test_an_unsure_text_needs_more_support_from_the_audio(caplog, avg_logprob, no_speech,
                                                            stop_p, heard):
-    """Whisper writes "Robot, stop moving." for the whine of the exoskeleton's motors, unsure
-    (mean log p about -0.9, p(no speech) 0.3-0.6) and with its words at p 0.005-0.016
-    without the prompt, just over the floor for a text it is sure of."""
+    """Whisper writes "Stop moving." for the whine of the exoskeleton's motors, unsure (mean
+    log p about -0.9, p(no speech) 0.3-0.6) and with its words at p 0.005-0.016 without the
+    prompt, just over the floor for a text it is sure of. A text without the wake word: one
+    with it that is this unsure is refused before (the next test)."""
     import appliance.speech.engine_whisper as ew
 
-    text = WhisperResult("Robot, stop moving.", "", avg_logprob, no_speech,
-                         ((" Robot", 0.0), (",", 0.1), (" stop", stop_p),
-                          (" moving", stop_p), (".", 0.2)), None, (27, 3, 10, 12, 1))
+    text = WhisperResult("Stop moving.", "", avg_logprob, no_speech,
+                         ((" Stop", stop_p), (" moving", stop_p), (".", 0.2)), None,
+                         (10, 12, 1))
     assert ew.MIN_UNPROMPTED_P < stop_p < ew.MIN_UNPROMPTED_P_UNSURE or stop_p > 0.05
     rec = WhisperRecognizer(_vocab(), model=ScriptedModel(text))  # type: ignore[arg-type]
     _speak(rec, 50, 20)
     with caplog.at_level(logging.INFO):
         assert [w.text for w in rec.finish().words] == heard
     assert ("copied from the prompt, nothing heard" in caplog.text) == (not heard)
+
+
+@pytest.mark.parametrize(("text", "avg_logprob", "no_speech", "heard"), [
+    # written into the motors' whine (the walking benchmark's tune split): nothing, stop too
+    ("Robot, walk.", -0.83, 0.22, []),
+    ("Robot... move.", -0.86, 0.19, []),
+    ("Robot... stop.", -0.76, 0.16, []),
+    ("Hey robot, stop.", -0.95, 0.45, []),
+    # as unsure of the text, but sure someone spoke: a command said in noise, kept
+    ("Robot... stop.", -0.95, 0.01, ["robot", "stop"]),
+    ("Robot, stand up.", -0.83, 0.07, ["robot", "stand", "up"]),
+    # as unsure that anyone spoke, but sure of the text: kept
+    ("Robot, stand up.", -0.3, 0.3, ["robot", "stand", "up"]),
+    # without the wake word: left to the window a said "robot" armed
+    ("Stand up.", -0.83, 0.22, ["stand", "up"]),
+])
+def test_the_wake_word_written_into_noise_is_refused(caplog, text, avg_logprob, no_speech,
+                                                       heard):
+    import appliance.speech.engine_whisper as ew
+
+    tokens = tuple((" " + w, 0.5) for w in text.replace(",", "").replace(".", "").split())
+    result = WhisperResult(text, "", avg_logprob, no_speech, tokens, None,
+                           tuple(20 for _ in tokens))
+    rec = WhisperRecognizer(_vocab(), model=ScriptedModel(result))  # type: ignore[arg-type]
+    _speak(rec, 50, 20)
+    with caplog.at_level(logging.INFO):
+        assert [w.text for w in rec.finish().words] == heard
+    refused = avg_logprob < ew.WAKE_IN_NOISE_LOGPROB and (
+        no_speech > ew.WAKE_IN_NOISE_NO_SPEECH_PROB and "robot" in text.lower())
+    assert ("the wake word written into noise, refused" in caplog.text) == refused
 
 
 def test_a_wake_word_the_alignment_gives_no_time_is_read_as_not_said(caplog):
