@@ -97,7 +97,7 @@ MIN_AVG_LOGPROB_WAKE_ALONE = -0.45
 # WAKE_IN_NOISE_LOGPROB) and not sure anyone spoke (p(no speech) over
 # WAKE_IN_NOISE_NO_SPEECH_PROB) is nothing, stop included: the decoder fitted on the training
 # voices writes "Robot... stop.", "Robot... move." and "Robot, walk." into the whine of the
-# exoskeleton's own motors (benchmarks/speech_while_walking.py, tune: 25 of 28 such texts at
+# exoskeleton's own motors (benchmarks/speech_while_walking.py, tune: 26 of 29 such texts at
 # -0.67 .. -1.14 with p(no speech) 0.11-0.47; the motors alone fired walk, stop, walk). Said
 # commands with the wake word in the text had p(no speech) 0.07 or less at those log p on
 # the tune voices (eval set, commands with pauses), but one "Robot... stop." (-0.72, 0.13).
