@@ -25,6 +25,7 @@ from __future__ import annotations
 import dataclasses
 import logging
 import math
+import re
 import time
 from collections.abc import Iterable
 from pathlib import Path
@@ -218,6 +219,15 @@ LOUD_STRETCH_MIN_CUT_S = 0.3
 # ahead" -0.92), while the two said commands it rescued scored -0.32 and -0.52.
 PHRASE_SCORE_MIN_LOGPROB = -1.0
 PHRASE_SCORE_MIN_MARGIN = 2.0
+# A one-word command other than stop after the wake word is weighed against the stop words
+# in its place: the written text and the same text with a stop word for its command word,
+# each forced through the decoder against the audio without the prompt. A stop within
+# STOP_DOUBT_MARGIN (log p, summed over the text) of what was written is taken: when in doubt
+# between a motion and a stop, the stop, which ends in a hold. The fitted decoder writes
+# RHVoice's "robot, halt" in a fan as "Robot... slow." (the halt scored above the written
+# text, tune voices, benchmarks/speech_other_phrasings.py); said one-word commands other than
+# stop were written well above every stop word in their place (docs/speech.md).
+STOP_DOUBT_MARGIN = 0.0
 
 
 #: Whisper's spellings of a stop word (value) said alone after the wake word; used only
@@ -970,6 +980,42 @@ class WhisperRecognizer:
                  result.text, p_wake, self.name_check.threshold)
         return True
 
+    def _doubt_against_stop(self, result: WhisperResult, words: tuple[Word, ...]
+                            ) -> tuple[Word, ...]:
+        """A one-word command other than stop, written after the wake word, read as stop when
+        a stop word in its place fits the audio about as well (``STOP_DOUBT_MARGIN``). Only
+        where the words are this text's own reading (not a take's, a score's or a joined
+        hearing's): the written word is what is swapped."""
+        said = self._said_after_wake([w.text for w in words])
+        if said is None or len(said) != 1 or said[0] in self._stop_words:
+            return words
+        heard = self._said_after_wake(self._reading(result.text))
+        if heard != said or result.window is None:
+            return words
+        spelt = [t for t in re.findall(r"[A-Za-z']+", result.text)
+                 if t.lower() == said[0]]
+        if len(spelt) != 1:
+            return words
+        written = spelt[0]
+        stops = sorted(self._stop_words)
+        texts = [result.text] + [re.sub(rf"\b{re.escape(written)}\b", stop, result.text)
+                                 for stop in stops]
+        scores = [float(np.sum(lp)) for lp in self.model.phrase_logprobs(result, texts)]
+        if len(scores) != len(texts):
+            return words
+        best = max(range(len(stops)), key=lambda i: scores[i + 1])
+        gap = scores[0] - scores[best + 1]
+        log.debug("speech: whisper wrote %r (%.2f); with %r for %r: %.2f", result.text,
+                  scores[0], stops[best], written, scores[best + 1])
+        if gap > STOP_DOUBT_MARGIN:
+            return words
+        log.info("speech: whisper wrote %r, but %r in the place of %r fits the audio as well "
+                 "(%.2f against %.2f, without the prompt): taken as stop", result.text,
+                 stops[best], written, scores[best + 1], scores[0])
+        confidence = words[-1].confidence
+        at = self._last_wake([w.text for w in words])
+        return (*words[: at + len(self.wake_words)], Word(stops[best], confidence))
+
     def _join_cut_command(self, result: WhisperResult, words: tuple[Word, ...]
                           ) -> tuple[Word, ...]:
         """A command cut by a pause longer than the endpointer's hangover: "robot, speed"
@@ -1032,6 +1078,7 @@ class WhisperRecognizer:
             result, words = self._hear_loud_stretch(result, words)
         words = self._weigh_wake_by_sound(result, words)
         words = self._join_cut_command(result, words)
+        words = self._doubt_against_stop(result, words)
         self.last_result = result
         if words and OTHER_TOKEN in (w.text for w in words):
             log.info("speech: whisper wrote %r (mean log p %.2f): words that are no command",

@@ -917,3 +917,50 @@ def test_a_wake_word_whisper_wrote_but_the_audio_lacks_fires_nothing(
     assert [e.intent for e in out if e.intent] == []
     assert why in caplog.text
     assert [e.intent for e in events(whisper_pipeline, espeak(said)) if e.intent] == [intent]
+
+
+class ScoringModel(ScriptedModel):
+    """A scripted text, and given scores for the texts forced through the decoder."""
+
+    def __init__(self, result: WhisperResult, scores: dict[str, float]) -> None:
+        super().__init__(result)
+        self.scores = scores
+        self.scored: list[str] = []
+
+    def phrase_logprobs(self, result, texts):
+        self.scored.extend(texts)
+        return [np.array([self.scores.get(t, -20.0)]) for t in texts]
+
+
+def _motion_vocab() -> CommandVocabulary:
+    return CommandVocabulary.from_intents(
+        {"walk": ["walk", "walk forward"], "slow_down": ["slow"],
+         "stop": ["stop", "halt", "stop moving"]}, "robot")
+
+
+@pytest.mark.parametrize(("text", "scores", "heard"), [
+    # RHVoice's "robot, halt" in a fan, written "Robot... slow.": the halt fits better
+    ("Robot... slow.", {"Robot... slow.": -4.35, "Robot... halt.": -3.22}, ["robot", "halt"]),
+    # as well, to the margin: the stop, which holds
+    ("Robot, walk.", {"Robot, walk.": -2.0, "Robot, stop.": -2.0}, ["robot", "stop"]),
+    # a said walk: every stop word in its place far less likely, kept
+    ("Robot, walk.", {"Robot, walk.": -1.8, "Robot, stop.": -14.8, "Robot, halt.": -19.2},
+     ["robot", "walk"]),
+    # more than one word after the wake word: not weighed
+    ("Robot, walk forward.", {"Robot, walk forward.": -5.0, "Robot, stop forward.": -1.0},
+     ["robot", "walk", "forward"]),
+    # a stop is never doubted
+    ("Robot, stop.", {"Robot, stop.": -5.0, "Robot, halt.": -1.0}, ["robot", "stop"]),
+])
+def test_a_one_word_motion_is_weighed_against_a_stop_in_its_place(caplog, text, scores,
+                                                                  heard):
+    tokens = tuple((" " + w, 0.5) for w in text.replace(",", "").replace(".", "").split())
+    result = WhisperResult(text, "", -0.2, 0.0, tokens, None, tuple(20 for _ in tokens),
+                           window=np.zeros((1, 4, 384), np.float32), n_samples=16000)
+    model = ScoringModel(result, scores)
+    rec = WhisperRecognizer(_motion_vocab(), model=model)  # type: ignore[arg-type]
+    _speak(rec, 50, 20)
+    with caplog.at_level(logging.INFO):
+        assert [w.text for w in rec.finish().words] == heard
+    assert ("taken as stop" in caplog.text) == (heard[-1] in ("stop", "halt")
+                                                  and text != "Robot, stop.")
