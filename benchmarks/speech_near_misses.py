@@ -33,6 +33,7 @@ import numpy as np
 
 from appliance.speech.capture import split_frames
 from appliance.speech.evaluation.evalset import (
+    COMMANDS_WITHOUT_WAKE,
     HELDOUT_VOICES,
     MORE_NEAR_MISSES,
     NEAR_MISSES,
@@ -48,17 +49,6 @@ from appliance.speech.evaluation.evalset import (
 from appliance.speech.pipeline import SpeechPipeline
 
 NOISES = (("fan", 10.0), ("fan", 5.0), ("babble", 10.0))
-#: Commands said *without* the wake word behind one or two other words (``--no-wake``). Most
-#: leads are ordinary words ("we'll", "mother", "wait"); six are names or words that sound
-#: like the wake word ("Rob", "Robert", "Roberta", "Robin", "Bobby", "nobody"): a bystander
-#: talking to someone else, or the wearer to a person called Rob.
-COMMANDS_WITHOUT_WAKE = (
-    "nobody move", "we'll go forward", "I'll sit down", "you stand up", "they slow down",
-    "then speed up", "just keep moving", "Robert, sit down", "Robin, stand up",
-    "Rob, walk forward", "mother, sit down", "hello, stand up", "wait, go faster",
-    "I'll slow down", "all rise", "yes, carry on", "we continue", "Bobby, move",
-    "Roberta, stop", "Toby, go forward",
-)
 #: The leads of ``COMMANDS_WITHOUT_WAKE`` that sound like the wake word, counted apart.
 SOUND_ALIKES = ("nobody", "robert", "robin", "rob", "bobby", "roberta")
 

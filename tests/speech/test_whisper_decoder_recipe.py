@@ -68,3 +68,68 @@ def test_the_window_the_decoder_attends_to_covers_the_padded_audio():
     assert np.array_equal(window[:50], states)
     ids = model.text_tokens("Robot, stop.")
     assert ids and model.special_token("<|endoftext|>") not in ids
+
+
+
+def _utterances(seed: int = 1, extras=None):
+    from appliance.speech.training.whisper_decoder import Extras
+
+    intents = {k: list(v) for k, v in load_dataset(default_dataset_path()).intents.items()}
+    return voice_utterances(data.TRAIN_VOICES[0], intents, random.Random(seed),
+                            extras or Extras())
+
+
+def test_the_extras_come_last_and_leave_the_shipped_recipes_sentences_as_they_were():
+    from appliance.speech.training.whisper_decoder import Extras
+
+    extras = Extras(names=5, motor_bare=3, motor_wake=2)
+    shipped, utts = _utterances(), _utterances(extras=extras)
+    assert [u.text for u in utts[: len(shipped)]] == [u.text for u in shipped]
+    added = utts[len(shipped):]
+    assert [u.label.split(":")[0] for u in added] == (
+        ["name"] * 5 + ["motor_bare"] * 3 + ["motor_wake"] * 2)
+    assert not any(u.label.startswith(("name:", "motor_")) for u in shipped)
+    # what Whisper is to write after a name or over the motors is what was said
+    assert all(not u.text.lower().startswith("robot") for u in added[:8])
+    assert all("robot" in u.text.lower() for u in added[8:])
+
+
+@pytest.mark.parametrize("kwargs", [{"names": -1}, {"motor_wake": -2},
+                                    {"motor_snr_min_db": 25.0}, {"motor_snr_min_db": -40.0}])
+def test_extras_out_of_range_are_refused(kwargs):
+    from appliance.speech.training.whisper_decoder import Extras
+
+    with pytest.raises(ValueError):
+        Extras(**kwargs)
+
+
+def test_no_command_without_the_wake_word_of_the_near_miss_benchmark_is_said_after_a_name():
+    from appliance.speech.evaluation.evalset import COMMANDS_WITHOUT_WAKE
+    from appliance.speech.training.whisper_decoder import without_wake_sentences
+
+    sentences = without_wake_sentences()
+    for text in COMMANDS_WITHOUT_WAKE:
+        assert in_evaluation(text, sentences), text
+    assert in_evaluation("Robert sit down now", sentences)  # such a clip is dropped
+    assert not in_evaluation("Rodney, let's walk", sentences)
+    # the shipped recipe's clips are dropped by the evaluation's own sentences alone
+    assert not in_evaluation("can you stand up now", evaluation_sentences([]))
+
+
+def test_the_training_motors_are_never_the_walking_benchmarks_and_are_drawn_from_the_seed():
+    from appliance.speech.training.whisper_decoder import motor_clip
+
+    speech = (3000 * np.sin(np.arange(16000) / 7.0)).astype(np.int16)
+    seen = set()
+    for seed in range(12):
+        clip, drawn = motor_clip(speech, np.random.default_rng(seed), snr_min_db=5.0)
+        again, _ = motor_clip(speech, np.random.default_rng(seed), snr_min_db=5.0)
+        assert np.array_equal(clip, again)
+        assert clip.dtype == np.float32 and 0 < np.abs(clip).max() <= 1.0
+        assert len(clip) > len(speech)  # motor sound before and after the speech
+        assert 5.0 <= drawn["snr_db"] <= 20.0
+        # the benchmark's motor: gear ratio 100, 4 pole pairs, 60 teeth, 0 or 2 speed-ups
+        assert drawn["gear_ratio"] != 100.0 and drawn["pole_pairs"] != 4
+        assert drawn["mesh_teeth"] != 60 and drawn["speed_ups"] not in (0, 2)
+        seen.add(drawn["gear_ratio"])
+    assert len(seen) > 1

@@ -66,6 +66,19 @@ NEAR_MISSES = (
     "robot, turn off the radio", "robot, where are my keys", "robot, I need a break",
     "robot, good night",
 )
+#: Commands said *without* the wake word behind one or two other words
+#: (``benchmarks/speech_near_misses.py --no-wake``; not in the eval set, and no training
+#: recipe says one of them as it stands). Most leads are ordinary words ("we'll", "mother",
+#: "wait"); six are names or words that sound like the wake word ("Rob", "Robert",
+#: "Roberta", "Robin", "Bobby", "nobody"): a bystander talking to someone else, or the wearer
+#: to a person called Rob.
+COMMANDS_WITHOUT_WAKE = (
+    "nobody move", "we'll go forward", "I'll sit down", "you stand up", "they slow down",
+    "then speed up", "just keep moving", "Robert, sit down", "Robin, stand up",
+    "Rob, walk forward", "mother, sit down", "hello, stand up", "wait, go faster",
+    "I'll slow down", "all rise", "yes, carry on", "we continue", "Bobby, move",
+    "Roberta, stop", "Toby, go forward",
+)
 #: More of them, for ``benchmarks/speech_near_misses.py --more`` (not in the eval set): many
 #: start like a command ("robot, sit with me a minute", "robot, stop the music"), which is
 #: where an endpointer that closes at a pause between words fires.

@@ -2,6 +2,8 @@
 
     python -m appliance.speech.training.whisper_decoder [--out out/train_whisper_decoder]
                                                        [--seed 40] [--processes 2]
+                                                       [--names N] [--motor-bare N]
+                                                       [--motor-wake N] [--motor-snr-min-db DB]
 
 Why: Whisper's encoder was trained on 680 000 hours of real speech and hears a command in a
 fan or in babble; what loses most of those commands is the decoder, which writes the
@@ -14,6 +16,10 @@ said; the encoder, and so every acoustic feature it learnt from real speech, is 
    and without the wake word, the wake word alone, the wake word before everyday sentences
    and before sentences that start like a command, everyday sentences), each augmented twice
    as for the command model (one copy mostly clean, one in noise at -3..20 dB SNR).
+   With ``--names N --motor-bare N --motor-wake N`` (``Extras``; none by default: tried
+   twice, not shipped) also commands after a name like the wake word, written as said, and
+   commands over a model of the exoskeleton's motors (other numbers than the walking
+   benchmark's), after all of the above.
    Sentences of the evaluation set's lists and of the near-miss benchmark are dropped, so
    that its figures stay measured on sentences training never saw.
 2. Each clip goes through the shipped (int8) encoder exactly as at run time (window padded
@@ -44,6 +50,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import dataclasses
 import gzip
 import hashlib
 import json
@@ -51,6 +58,7 @@ import random
 import sys
 import tempfile
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -83,6 +91,45 @@ WAKE_NEAR = (
     "start the kettle", "step outside for me", "go back to the menu",
 )
 WAKE_LEADS = ("{w}, ", "{w} ", "okay {w}, ", "hey {w}, ")
+#: The motors under the commands of ``Extras``: ``walking_noise``'s model with other numbers
+#: than the walking benchmark's (its gear ratio 100, 4 pole pairs, 60 teeth, the shipped pace
+#: and two speed-ups faster), so that the benchmark's motor sound stays one training never
+#: heard.
+MOTOR_GEAR_RATIOS = (50.0, 80.0, 125.0, 160.0)
+MOTOR_POLE_PAIRS = (2, 3, 5, 7)
+MOTOR_MESH_TEETH = (36, 48, 75, 90)
+MOTOR_SPEED_UPS = (1, 3)
+MOTOR_SNR_MAX_DB = 20.0
+MOTOR_LEAD_S = (0.2, 1.2)  # motor sound alone before the speech (the endpointer's pre-roll
+#                           and a late onset)
+
+
+@dataclass(frozen=True)
+class Extras:
+    """Clips beyond the shipped recipe's, per voice, said after all of its own (so that its
+    clips stay what they were): commands after a name like the wake word or another word,
+    written as said ("Robin, stand up."), and commands over the exoskeleton's motors, most
+    without the wake word. Why: the fitted decoder wrote a bystander's "slow down please" as
+    "Robot, slow down please." after motor sound, and a name before a command as the wake
+    word. Tried twice, neither shipped (docs/speech.md, "Commands after names and over the
+    motors in the decoder's fit"); the default is none, the shipped recipe."""
+
+    names: int = 0
+    motor_bare: int = 0
+    motor_wake: int = 0
+    motor_snr_min_db: float = 0.0
+
+    def __post_init__(self) -> None:
+        if min(self.names, self.motor_bare, self.motor_wake) < 0:
+            raise ValueError("extra clips per voice cannot be negative")
+        if not -10.0 <= self.motor_snr_min_db <= MOTOR_SNR_MAX_DB:
+            raise ValueError(f"motor SNR floor must be -10..{MOTOR_SNR_MAX_DB:g} dB")
+
+    @property
+    def any(self) -> bool:
+        return self.names + self.motor_bare + self.motor_wake > 0
+
+
 LEARNING_RATE = 2e-5
 BATCH = 16
 EPOCHS = 1.0
@@ -121,6 +168,15 @@ def evaluation_sentences(manifests: list[Path]) -> set[tuple[str, ...]]:
     return {words for words in map(_folded_words, texts) if len(words) >= 2}
 
 
+def without_wake_sentences() -> set[tuple[str, ...]]:
+    """The word sequences of ``COMMANDS_WITHOUT_WAKE``, which ``Extras``' commands after a name
+    must not say (kept apart from ``evaluation_sentences``, which the shipped recipe's clips
+    were dropped by: "can you stand up now" says "you stand up")."""
+    from appliance.speech.evaluation.evalset import COMMANDS_WITHOUT_WAKE
+
+    return {_folded_words(t) for t in COMMANDS_WITHOUT_WAKE}
+
+
 def in_evaluation(text: str, sentences: set[tuple[str, ...]]) -> bool:
     words = _folded_words(text)
     return any(s == words[i:i + len(s)]
@@ -133,23 +189,78 @@ def _folded_words(text: str) -> tuple[str, ...]:
     return tuple(w.rstrip("s") for w in normalize_words(text) if w != "robot")
 
 
-def voice_utterances(voice: data.Voice, intents: dict[str, list[str]], rng: random.Random
-                     ) -> list[Utterance]:
+def voice_utterances(voice: data.Voice, intents: dict[str, list[str]], rng: random.Random,
+                     extras: Extras = Extras()) -> list[Utterance]:
+    """One voice's sentences; ``extras``' last (those over the motors: ``MOTOR_LABELS``)."""
+    from appliance.speech.training.corpus import command_phrases
+    from appliance.speech.training.wake_names import LEADS, NAMES
+
     utts = sample_utterances(intents, "robot", rng, **COMMANDS)
     utts += sample_utterances(intents, "robot", rng, **NEGATIVES)
     utts += [Utterance(rng.choice(WAKE_LEADS).format(w="robot") + rng.choice(WAKE_NEAR),
                        "wake_near") for _ in range(N_WAKE_NEAR)]
+    phrases = sorted((p, i) for i, ps in command_phrases(intents).items() for p in ps)
+    if not extras.any:
+        return utts
+    for _ in range(extras.names):
+        phrase, intent = rng.choice(phrases)
+        lead = rng.choice(NAMES) if rng.random() < 0.75 else rng.choice(LEADS)
+        utts.append(Utterance(lead + rng.choice((", ", " ")) + phrase, f"name:{intent}"))
+    for _ in range(extras.motor_bare):
+        phrase, intent = rng.choice(phrases)
+        utts.append(Utterance(phrase, f"motor_bare:{intent}"))
+    for _ in range(extras.motor_wake):
+        phrase, intent = rng.choice(phrases)
+        utts.append(Utterance(rng.choice(WAKE_LEADS).format(w="robot") + phrase,
+                              f"motor_wake:{intent}"))
     return utts
 
 
-def _voice_clips(args: tuple[data.Voice, dict[str, list[str]], int, list[tuple[str, ...]]]
+MOTOR_LABELS = ("motor_bare:", "motor_wake:")
+_GAITS: dict[int, Any] = {}
+
+
+def motor_clip(speech: np.ndarray, rng: np.random.Generator, snr_min_db: float = 0.0
+               ) -> tuple[np.ndarray, dict[str, Any]]:
+    """int16 speech over the sound of motors drawn from the training ranges (``MOTOR_*``):
+    float clip in [-1, 1] and what was drawn."""
+    from appliance.speech.capture import SAMPLE_RATE_HZ
+    from appliance.speech.evaluation.walking_noise import MotorSound, steady_gait, walking_noise
+
+    ups = int(rng.choice(MOTOR_SPEED_UPS))
+    if ups not in _GAITS:
+        _GAITS[ups] = steady_gait(20.0, speed_ups=ups)
+    sound = MotorSound(gear_ratio=float(rng.choice(MOTOR_GEAR_RATIOS)),
+                       pole_pairs=int(rng.choice(MOTOR_POLE_PAIRS)),
+                       mesh_teeth=int(rng.choice(MOTOR_MESH_TEETH)),
+                       heel_strike_level=float(rng.uniform(1.5, 4.0)))
+    snr_db = float(rng.uniform(snr_min_db, MOTOR_SNR_MAX_DB))
+    lead_s, tail_s = float(rng.uniform(*MOTOR_LEAD_S)), float(rng.uniform(0.05, 0.5))
+    x = speech.astype(np.float64)
+    power = augment.active_power(x)
+    x = np.concatenate((np.zeros(int(lead_s * SAMPLE_RATE_HZ)), x,
+                        np.zeros(int(tail_s * SAMPLE_RATE_HZ))))
+    x = x + walking_noise(len(x), _GAITS[ups], rng, sound) * np.sqrt(
+        power / 10.0 ** (snr_db / 10.0))
+    peak_dbfs = float(rng.uniform(-16.0, -2.0))
+    x *= 10.0 ** (peak_dbfs / 20.0) / (np.abs(x).max() + 1e-12)
+    return x.astype(np.float32), {
+        "noise": "motors", "snr_db": round(snr_db, 1), "speed_ups": ups,
+        "gear_ratio": sound.gear_ratio, "pole_pairs": sound.pole_pairs,
+        "mesh_teeth": sound.mesh_teeth, "heel_strike_level": round(sound.heel_strike_level, 2),
+        "peak_dbfs": round(peak_dbfs, 1), "lead_s": round(lead_s, 2), "tail_s": round(tail_s, 2)}
+
+
+def _voice_clips(args: tuple[data.Voice, dict[str, list[str]], int, list[tuple[str, ...]],
+                             Extras]
                  ) -> tuple[list[np.ndarray], list[list[int]], list[dict[str, Any]]]:
     """One voice's clips through the shipped encoder (a worker process: its own model)."""
     from appliance.speech.tts import synthesize
     from appliance.speech.whisper_model import WhisperModel
 
-    voice, intents, seed, evaluation = args
+    voice, intents, seed, evaluation, extras = args
     sentences = set(evaluation)
+    name_sentences = sentences | without_wake_sentences()
     model = WhisperModel()
     rng = random.Random(f"{seed}:{voice.engine}:{voice.name}")
     nrng = np.random.default_rng(rng.getrandbits(63))
@@ -157,12 +268,20 @@ def _voice_clips(args: tuple[data.Voice, dict[str, list[str]], int, list[tuple[s
     with tempfile.TemporaryDirectory() as tmp_name:
         tmp = Path(tmp_name)
         babble = data.babble_bank(seed, tmp)
-        for utt in voice_utterances(voice, intents, rng):
+        for utt in voice_utterances(voice, intents, rng, extras):
             spoken = data.vary(voice, rng)
             speech = synthesize(spoken, utt.text, tmp)
-            dropped = not utt.label.startswith(("wake:", "bare:")) and \
-                in_evaluation(utt.text, sentences)
             target = model.text_tokens(written(utt.text))
+            if utt.label.startswith(MOTOR_LABELS):  # one clip, over the motors
+                clip, drawn = motor_clip(speech, nrng, extras.motor_snr_min_db)
+                out, _ = model.encode_window(clip)
+                encoded.append(out.astype(np.float16))
+                targets.append(target)
+                records.append({"voice": voice.name, "engine": voice.engine,
+                                "text": utt.text, "label": utt.label, **drawn})
+                continue
+            dropped = not utt.label.startswith(("wake:", "bare:")) and in_evaluation(
+                utt.text, name_sentences if utt.label.startswith("name:") else sentences)
             for noisy in (False, True):
                 aug = augment.draw(nrng, noisy=noisy)
                 clip = augment.apply(speech, aug, nrng, babble).astype(np.float32) / 32768.0
@@ -358,6 +477,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--processes", type=int, default=2)
     ap.add_argument("--voices", type=int, default=0,
                     help="only the first N training voices (a quick check of the recipe)")
+    ap.add_argument("--names", type=int, default=0, metavar="N",
+                    help="per voice, N commands after a name like the wake word (Extras)")
+    ap.add_argument("--motor-bare", type=int, default=0, metavar="N",
+                    help="per voice, N commands without the wake word over motor sound")
+    ap.add_argument("--motor-wake", type=int, default=0, metavar="N",
+                    help="per voice, N commands with the wake word over motor sound")
+    ap.add_argument("--motor-snr-min-db", type=float, default=0.0,
+                    help=f"the motors' SNR is drawn from this to {MOTOR_SNR_MAX_DB:g} dB")
     args = ap.parse_args(argv)
     try:
         import torch  # noqa: F401
@@ -384,7 +511,12 @@ def main(argv: list[str] | None = None) -> int:
     encoded: list[np.ndarray] = []
     targets: list[list[int]] = []
     records: list[dict[str, Any]] = []
-    jobs = [(v, intents, args.seed, evaluation) for v in voices]
+    try:
+        extras = Extras(args.names, args.motor_bare, args.motor_wake, args.motor_snr_min_db)
+    except ValueError as exc:
+        print(f"whisper-decoder: {exc}", file=sys.stderr)
+        return 2
+    jobs = [(v, intents, args.seed, evaluation, extras) for v in voices]
     with multiprocessing.get_context("spawn").Pool(args.processes) as pool:
         for e, t, r in pool.imap(_voice_clips, jobs):
             encoded += e
@@ -409,6 +541,8 @@ def main(argv: list[str] | None = None) -> int:
                 "p_prompt": P_PROMPT, "total_s": round(time.monotonic() - t0, 1), **info,
                 "model_sha256": hashlib.sha256((dst / "model.bin").read_bytes()).hexdigest(),
                 "patch_sha256": patch_sha}
+    if extras.any:  # the shipped recipe's manifest stays as it was
+        settings["extras"] = dataclasses.asdict(extras)
     with (args.out / "manifest.json").open("w") as fh:
         json.dump({**settings, "records": records}, fh)
     # Shipped beside the patch: the settings, then one line per clip.
