@@ -192,16 +192,16 @@ def _folded_words(text: str) -> tuple[str, ...]:
 def voice_utterances(voice: data.Voice, intents: dict[str, list[str]], rng: random.Random,
                      extras: Extras = Extras()) -> list[Utterance]:
     """One voice's sentences; ``extras``' last (those over the motors: ``MOTOR_LABELS``)."""
-    from appliance.speech.training.corpus import command_phrases
-    from appliance.speech.training.wake_names import LEADS, NAMES
-
     utts = sample_utterances(intents, "robot", rng, **COMMANDS)
     utts += sample_utterances(intents, "robot", rng, **NEGATIVES)
     utts += [Utterance(rng.choice(WAKE_LEADS).format(w="robot") + rng.choice(WAKE_NEAR),
                        "wake_near") for _ in range(N_WAKE_NEAR)]
-    phrases = sorted((p, i) for i, ps in command_phrases(intents).items() for p in ps)
     if not extras.any:
         return utts
+    from appliance.speech.training.corpus import command_phrases
+    from appliance.speech.training.wake_names import LEADS, NAMES
+
+    phrases = sorted((p, i) for i, ps in command_phrases(intents).items() for p in ps)
     for _ in range(extras.names):
         phrase, intent = rng.choice(phrases)
         lead = rng.choice(NAMES) if rng.random() < 0.75 else rng.choice(LEADS)
